@@ -57,3 +57,86 @@ def unpack(fields, data) -> dict:
     if len(data) != len(fields):
         raise ValueError(f"record has {len(data)} values, layout expects {len(fields)}")
     return {k: float(v) for k, v in zip(fields, data)}
+
+
+# ----------------------------------------------------------------------------- catalogue
+# Added for the nodes / recorder (pure Python, no ROS import).  ``TOPIC_TYPES`` maps every
+# fixed topic of the suite to its ROS type name; ``side_topics`` gives the per-side ones.
+RUN_STATUS = "/pistontribo/run_status"  # std_msgs/String JSON: started / finished / failed (+ reason)
+RECORDER_STATUS = "/pistontribo/recorder_status"  # std_msgs/String JSON: recorder ready, bag path
+
+SIDE_LEAVES = ("reaction", "diagnostics", "grid") + FIELD_LEAVES + tuple(f"{x}_f64" for x in FIELD_LEAVES)
+
+TOPIC_TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    RUN_INFO: "std_msgs/msg/String",
+    WARMUP: "std_msgs/msg/String",
+    RUN_STATUS: "std_msgs/msg/String",
+    RECORDER_STATUS: "std_msgs/msg/String",
+    TRIAL_STATE: "std_msgs/msg/Float64MultiArray",
+    STATE: "std_msgs/msg/Float64MultiArray",
+    JOINT_STATE: "sensor_msgs/msg/JointState",
+    GAS_PRESSURE: "sensor_msgs/msg/FluidPressure",
+    BENCH_PRESSURE: "sensor_msgs/msg/FluidPressure",
+    BENCH_CRANK: "sensor_msgs/msg/JointState",
+}
+
+_SIDE_LEAF_TYPES = {
+    "reaction": "std_msgs/msg/Float64MultiArray",  # REACTION_FIELDS, one per (step, iteration)
+    "diagnostics": "std_msgs/msg/String",  # JSON per solve: iterations, residual, wall time
+    "grid": "std_msgs/msg/String",  # JSON: axes (m), units, field names, image layout
+    "pressure": "sensor_msgs/msg/Image",  # 32FC1, Pa (gauge)
+    "film": "sensor_msgs/msg/Image",  # 32FC1, m
+    "deflection": "sensor_msgs/msg/Image",  # 32FC1, m
+    "pressure_f64": "std_msgs/msg/Float64MultiArray",
+    "film_f64": "std_msgs/msg/Float64MultiArray",
+    "deflection_f64": "std_msgs/msg/Float64MultiArray",
+}
+
+# QoS classes (depths are stated in nodes/_msgs.py): "exchange" reliable/volatile keep-last,
+# "latched" reliable/transient-local depth 1, "fields" reliable/volatile keep-last deep,
+# "clock" reliable keep-last, "stream" reliable keep-last (bench data, joint state).
+TOPIC_QOS = {
+    CLOCK: "clock", RUN_INFO: "latched", WARMUP: "latched", RUN_STATUS: "latched",
+    RECORDER_STATUS: "latched", TRIAL_STATE: "exchange", STATE: "exchange",
+    JOINT_STATE: "stream", GAS_PRESSURE: "stream", BENCH_PRESSURE: "stream", BENCH_CRANK: "stream",
+}
+_SIDE_LEAF_QOS = {"reaction": "exchange", "diagnostics": "stream", "grid": "latched"}
+
+
+def side_topics(side: str) -> dict:
+    """topic -> ROS type of one side's topics."""
+    return {side_topic(side, leaf): _SIDE_LEAF_TYPES[leaf] for leaf in SIDE_LEAVES}
+
+
+def suite_topics(sides=("major", "minor")) -> dict:
+    """Every topic of the suite -> ROS type name (what the recorder subscribes to)."""
+    out = dict(TOPIC_TYPES)
+    for s in sides:
+        out.update(side_topics(s))
+    return out
+
+
+def topic_qos_class(topic: str) -> str:
+    if topic in TOPIC_QOS:
+        return TOPIC_QOS[topic]
+    leaf = topic.rsplit("/", 1)[-1]
+    return _SIDE_LEAF_QOS.get(leaf, "fields")
+
+
+SUITE_PREFIXES = ("/piston/", "/lubrication/", "/bench/", "/pistontribo/")
+
+# ----------------------------------------------------------------------------- sim time
+# Simulated ROS time (the /clock the dynamics node publishes, every header stamp and the bag's
+# log time) is SIM_TIME_ORIGIN_S + time_s of the core's state.  The origin keeps stamps
+# positive when a window starts before firing TDC (negative time_s); it is a constant, so
+# time differences are engine time.
+SIM_TIME_ORIGIN_S = 1.0
+
+
+def sim_time_ns(time_s: float) -> int:
+    return int(round((SIM_TIME_ORIGIN_S + float(time_s)) * 1e9))
+
+
+def time_s_from_ns(ns: int) -> float:
+    return ns * 1e-9 - SIM_TIME_ORIGIN_S

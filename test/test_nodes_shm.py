@@ -1,0 +1,22 @@
+"""The shipped Fast DDS profile delivers 200 back-to-back 1.3 MB images between two processes."""
+import os
+import subprocess
+
+import pytest
+
+from _rostest import HELPERS, PY, ros_env  # noqa: F401 (fixture)
+
+pytestmark = pytest.mark.ros
+
+
+def test_shm_profile_delivers_200_of_200_large_images(ros_env):
+    assert ros_env["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_shm.xml")
+    sub = subprocess.Popen([PY, os.path.join(HELPERS, "shm_sub.py"), "200"], env=ros_env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pub = subprocess.run([PY, os.path.join(HELPERS, "shm_pub.py"), "200"], env=ros_env,
+                         capture_output=True, text=True, timeout=90)
+    out, err = sub.communicate(timeout=90)
+    assert pub.returncode == 0, pub.stderr
+    assert sub.returncode == 0, err
+    got, unique = (int(x) for x in out.split()[-2:])
+    assert (got, unique) == (200, 200), out

@@ -20,7 +20,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pistontribo run --config $(CONFIG)
+	$(BIN)/python -m pistontribo_ros.tools.dynamics_summary --config $(CONFIG)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS) test

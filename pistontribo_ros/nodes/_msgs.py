@@ -186,3 +186,11 @@ def msg_class(type_name: str):
 
     pkg, kind, name = type_name.split("/")
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def wall_timer(node, period_s: float, callback):
+    """Timer on the steady (wall) clock: with use_sim_time the node clock only moves with /clock,
+    and the suite's timeouts, flushes and discovery must run in wall time."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(float(period_s), callback, clock=Clock(clock_type=ClockType.STEADY_TIME))

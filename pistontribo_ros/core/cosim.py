@@ -1,0 +1,308 @@
+"""The coupling of the secondary dynamics with the two sides' lubrication, as explicit protocols.
+
+The same two objects run in-process (``run_in_process``, ``warm_up``) and behind ROS 2 (the
+dynamics node owns a ``CoupledStepper``, each lubrication node a ``SideSolver``), so a run over
+DDS gives the same numbers as one without it.
+
+Protocol of one crank step n (from the converged state n-1):
+  1. ``CoupledStepper.trial()`` -> (n, k, PistonState) for iteration k = 0, 1, ...
+  2. each side: ``SideSolver.solve(n, k, state)`` -> SideOutcome (reaction record, fields)
+  3. ``CoupledStepper.update(sum of both sides' reactions)`` -> 'iterate' | 'converged' | 'failed'
+  4. on 'converged' (or 'failed', then the run stops): each side ``commit(n)`` makes its last
+     solve the film history of the squeeze term, and publishes its fields.
+Step 0 is the initial state: ``SideSolver.commit(0, state)`` solves it without squeeze term.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .config import Config
+from .dynamics import DynState, NewmarkStep, PistonDynamics
+from .errors import SolverInputError
+from .state import SIDES, PistonState, Reaction
+from .. import layouts
+
+
+class CoupledStepper:
+    """Drives the Newmark steps of a window ``[start, end]`` one reaction at a time."""
+
+    def __init__(self, cfg: Config, gas_pressure=None, *, start_rad=None, end_rad=None, step_rad=None,
+                 initial: DynState | None = None):
+        self.cfg = cfg
+        sim = cfg.simulation
+        self.start_rad = sim.start_rad if start_rad is None else float(start_rad)
+        self.end_rad = sim.end_rad if end_rad is None else float(end_rad)
+        self.step_rad = sim.step_rad if step_rad is None else float(step_rad)
+        if not self.end_rad > self.start_rad:
+            raise SolverInputError("end_rad: must be greater than start_rad")
+        if not self.step_rad > 0:
+            raise SolverInputError("step_rad: must be positive")
+        self.dyn = PistonDynamics(cfg, gas_pressure)
+        self.nsteps = int(round((self.end_rad - self.start_rad) / self.step_rad))
+        if initial is None:
+            self.state = self.dyn.initial(self.start_rad)
+        else:
+            self.state = replace(initial, step=0, time_s=0.0, theta_rad=self.start_rad)
+        self._jac = None
+        self._step = None
+        self._records = [self._record(self.state, iteration=0)]
+        self._begin()
+
+    # -------------------------------------------------------------- protocol
+    @property
+    def done(self) -> bool:
+        return self.state.step >= self.nsteps
+
+    @property
+    def step_index(self) -> int:
+        """Index n of the step being iterated (1..nsteps)."""
+        return self.state.step + 1
+
+    def initial_state(self) -> PistonState:
+        s = self.state if self.state.step == 0 else None
+        if s is None:
+            raise SolverInputError("initial_state: the window has started")
+        return self.dyn.piston_state(s.time_s, s.theta_rad, s.e, s.e_dot)
+
+    def _begin(self):
+        self._step = None if self.done else NewmarkStep(self.dyn, self.state, self.step_rad, jacobian=self._jac)
+
+    def trial(self):
+        if self._step is None:
+            raise SolverInputError("trial: the window is finished")
+        return self.step_index, self._step.iteration, self._step.trial()
+
+    def update(self, reaction: Reaction) -> str:
+        if self._step is None:
+            raise SolverInputError("update: the window is finished")
+        status = self._step.update(reaction)
+        if status != "iterate":
+            self._jac = self._step.jacobian
+            self.state = self._step.result()
+            self._records.append(self._record(self.state, self.state.iterations))
+            self._begin() if status == "converged" else None
+            if status == "failed":
+                self._step = None
+        return status
+
+    def converged_record(self) -> dict:
+        """The STATE_FIELDS record of the last finished step (step 0: the initial state)."""
+        return dict(self._records[-1])
+
+    @property
+    def records(self):
+        return [dict(r) for r in self._records]
+
+    def _record(self, s: DynState, iteration: int) -> dict:
+        ld = self.dyn.loads(s.theta_rad, s.reaction.friction_N)
+        return {
+            "step": s.step, "iteration": iteration, "time_s": s.time_s, "crank_angle_rad": s.theta_rad,
+            "x_m": ld.x_m, "x_dot_m_s": ld.x_dot_m_s, "x_ddot_m_s2": ld.x_ddot_m_s2,
+            "e_t_m": s.e[0], "e_b_m": s.e[1], "e_t_dot_m_s": s.e_dot[0], "e_b_dot_m_s": s.e_dot[1],
+            "e_t_ddot_m_s2": s.e_ddot[0], "e_b_ddot_m_s2": s.e_ddot[1],
+            "tilt_rad": (s.e[0] - s.e[1]) / self.dyn.L, "gas_pressure_Pa": ld.gas_pressure_Pa,
+            "gas_force_N": ld.gas_force_N, "side_force_N": ld.side_force_N,
+            "conrod_angle_rad": ld.conrod_angle_rad, "reaction_force_N": s.reaction.force_z_N,
+            "reaction_moment_Nm": s.reaction.moment_Nm, "friction_N": s.reaction.friction_N,
+            "converged": 1.0 if s.converged else 0.0,
+        }
+
+    def trial_record(self, step: int, iteration: int, st: PistonState) -> dict:
+        """STATE_FIELDS record of a trial (accelerations of the pending iterate)."""
+        ld = self.dyn.loads(st.crank_angle_rad)
+        a = self._step.a if self._step is not None else np.zeros(2)
+        return {
+            "step": step, "iteration": iteration, "time_s": st.time_s, "crank_angle_rad": st.crank_angle_rad,
+            "x_m": ld.x_m, "x_dot_m_s": st.x_dot_m_s, "x_ddot_m_s2": ld.x_ddot_m_s2,
+            "e_t_m": st.e_t_m, "e_b_m": st.e_b_m, "e_t_dot_m_s": st.e_t_dot_m_s, "e_b_dot_m_s": st.e_b_dot_m_s,
+            "e_t_ddot_m_s2": float(a[0]), "e_b_ddot_m_s2": float(a[1]),
+            "tilt_rad": (st.e_t_m - st.e_b_m) / self.dyn.L, "gas_pressure_Pa": st.gas_pressure_Pa,
+            "gas_force_N": ld.gas_force_N, "side_force_N": ld.side_force_N,
+            "conrod_angle_rad": ld.conrod_angle_rad, "reaction_force_N": 0.0, "reaction_moment_Nm": 0.0,
+            "friction_N": 0.0, "converged": 0.0,
+        }
+
+
+def state_from_record(rec: dict) -> PistonState:
+    """PistonState from a STATE_FIELDS record (what the lubrication node receives)."""
+    return PistonState(time_s=rec["time_s"], crank_angle_rad=rec["crank_angle_rad"], x_dot_m_s=rec["x_dot_m_s"],
+                       e_t_m=rec["e_t_m"], e_b_m=rec["e_b_m"], e_t_dot_m_s=rec["e_t_dot_m_s"],
+                       e_b_dot_m_s=rec["e_b_dot_m_s"], gas_pressure_Pa=rec["gas_pressure_Pa"])
+
+
+@dataclass
+class SideOutcome:
+    step: int
+    iteration: int
+    record: dict  # layouts.REACTION_FIELDS
+    reaction: object  # SideReaction
+    fields: dict  # 'pressure', 'film', 'deflection' -> (nx, ny) float64
+    grid: dict
+
+
+class SideSolver:
+    """One thrust side's lubrication, answering trials and committing converged steps."""
+
+    def __init__(self, cfg: Config, side: str, mesh=None):
+        from .contact import PistonContact  # the Reynolds kernel is only needed here
+
+        self.side = side
+        self.contact = PistonContact(cfg, side, mesh)
+        self.grid = self.contact.grid.as_dict(self.contact.masks)
+        self._last = None  # (step, iteration, SideResult, PistonState)
+        self._committed_time = None
+        self.committed = None  # SideOutcome of the last committed step
+
+    def solve(self, step: int, iteration: int, state: PistonState) -> SideOutcome:
+        dt = None if self._committed_time is None else state.time_s - self._committed_time
+        res = self.contact.solve(state, dt)
+        self._last = (step, iteration, res, state)
+        return self._outcome(step, iteration, res, state)
+
+    def commit(self, step: int, state: PistonState | None = None) -> SideOutcome:
+        """Make step ``step`` the film history.  If the last solve is not of that step (step 0),
+        ``state`` is solved first (without squeeze term when nothing was committed before)."""
+        if self._last is None or self._last[0] != step:
+            if state is None:
+                raise SolverInputError(f"commit: step {step} was not solved and no state was given")
+            self.solve(step, 0, state)
+        st, it, res, state = self._last
+        self.contact.commit()
+        self._committed_time = state.time_s
+        self.committed = self._outcome(st, it, res, state)
+        return self.committed
+
+    def _outcome(self, step, iteration, res, state) -> SideOutcome:
+        r, sm = res.reaction, res.summary
+        rec = {
+            "step": step, "iteration": iteration, "time_s": state.time_s, "crank_angle_rad": state.crank_angle_rad,
+            "side_sign": self.contact.sign, "force_z_N": r.force_z_N, "moment_Nm": r.moment_Nm,
+            "friction_N": r.friction_N, "load_N": r.load_N, "skirt_load_N": r.skirt_load_N,
+            "min_film_m": r.min_film_m, "skirt_min_film_m": sm["skirt_min_film_m"],
+            "oil_ring_min_film_m": sm["oil_ring_min_film_m"],
+            "compression_ring_min_film_m": sm["compression_ring_min_film_m"],
+            "skirt_peak_pressure_Pa": sm["skirt_peak_pressure_Pa"],
+            "oil_ring_peak_pressure_Pa": sm["oil_ring_peak_pressure_Pa"],
+            "compression_ring_peak_pressure_Pa": sm["compression_ring_peak_pressure_Pa"],
+            "skirt_share_load_N": sm["skirt_load_N"], "oil_ring_load_N": sm["oil_ring_load_N"],
+            "compression_ring_load_N": sm["compression_ring_load_N"],
+            "oil_ring_offset_m": sm["oil_ring_offset_m"], "compression_ring_offset_m": sm["compression_ring_offset_m"],
+            "friction_power_W": sm["friction_power_W"], "converged": 1.0 if res.success else 0.0,
+            "iterations": float(res.nit), "residual": res.residual, "wall_time_s": res.wall_time_s,
+        }
+        assert tuple(rec) == layouts.REACTION_FIELDS
+        return SideOutcome(step, iteration, rec, r,
+                           {"pressure": res.pressure_Pa, "film": res.film_m, "deflection": res.deflection_m},
+                           self.grid)
+
+
+@dataclass
+class CoupledRun:
+    """An in-process coupled run: converged state records and each side's committed outcomes."""
+
+    states: list
+    reactions: dict  # side -> list of REACTION_FIELDS records (committed, one per step)
+    trials: int
+    success: bool
+    message: str
+    final: DynState
+    outcomes: dict = field(default_factory=dict)  # side -> list of SideOutcome (if keep_fields)
+
+
+def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, mesh=None,
+                   initial: DynState | None = None, gas_pressure=None, on_step=None,
+                   keep_fields: bool = False) -> CoupledRun:
+    """The coupled loop without ROS: the reference for the DDS run and the engine of the warm-up."""
+    stepper = CoupledStepper(cfg, gas_pressure, start_rad=start_rad, end_rad=end_rad, step_rad=step_rad,
+                             initial=initial)
+    sides = {s: SideSolver(cfg, s, mesh) for s in SIDES}
+    init = stepper.initial_state()
+    reactions = {s: [] for s in SIDES}
+    outcomes = {s: [] for s in SIDES}
+    for s, solver in sides.items():
+        out = solver.commit(0, init)
+        reactions[s].append(out.record)
+        if keep_fields:
+            outcomes[s].append(out)
+    trials, status = 0, "converged"
+    while not stepper.done:
+        n, k, st = stepper.trial()
+        outs = [sides[s].solve(n, k, st) for s in SIDES]
+        trials += 1
+        status = stepper.update(Reaction.from_sides([o.reaction for o in outs]))
+        if status == "iterate":
+            continue
+        for s in SIDES:
+            out = sides[s].commit(n)
+            reactions[s].append(out.record)
+            if keep_fields:
+                outcomes[s].append(out)
+        if on_step is not None:
+            on_step(stepper.converged_record(), {s: sides[s].committed for s in SIDES})
+        if status == "failed":
+            break
+    ok = status != "failed"
+    msg = "window completed" if ok else (f"step {stepper.state.step} did not converge (eq. 22) in "
+                                         f"{stepper.state.iterations} iterations")
+    return CoupledRun(stepper.records, reactions, trials, ok, msg, stepper.state, outcomes)
+
+
+@dataclass(frozen=True)
+class WarmupResult:
+    """How the periodic warm-up converged."""
+
+    converged: bool
+    cycles: int
+    changes_m: tuple  # max |change| of (e_t, e_b) between successive cycle ends
+    tolerance_m: float
+    state: DynState  # periodic state at the window start angle (step 0, time 0)
+    mesh: tuple
+    step_deg: float
+
+    def as_dict(self) -> dict:
+        return {"converged": self.converged, "cycles": self.cycles, "changes_m": list(self.changes_m),
+                "tolerance_m": self.tolerance_m, "e_t_m": float(self.state.e[0]), "e_b_m": float(self.state.e[1]),
+                "e_t_dot_m_s": float(self.state.e_dot[0]), "e_b_dot_m_s": float(self.state.e_dot[1]),
+                "mesh": list(self.mesh), "step_deg": self.step_deg}
+
+
+def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cycle=None) -> WarmupResult:
+    """Run whole 720-deg cycles in-process on the coarse warm-up mesh, from a centred still piston
+    at the window start, until e_t and e_b change by less than ``simulation.warmup_tol_m`` from one
+    cycle to the next; returns the periodic state at the window start angle."""
+    sim = cfg.simulation
+    start = sim.start_rad if start_rad is None else float(start_rad)
+    mesh = mesh or (sim.warmup_mesh_nx, sim.warmup_mesh_ny)
+    step = math.radians(sim.warmup_step_deg)
+    if abs(round(720.0 / sim.warmup_step_deg) * sim.warmup_step_deg - 720.0) > 1e-9:
+        raise SolverInputError("simulation.warmup_step_deg: must divide 720 deg")
+    state = None
+    changes = []
+    converged = False
+    for cycle in range(1, sim.warmup_max_cycles + 1):
+        run = run_in_process(cfg, start_rad=start, end_rad=start + 4 * math.pi, step_rad=step, mesh=mesh,
+                             initial=state, gas_pressure=gas_pressure)
+        if not run.success:
+            raise SolverInputError(f"warm-up cycle {cycle}: {run.message}")
+        new = run.final
+        if state is not None:
+            changes.append(float(np.max(np.abs(new.e - state.e))))
+            if on_cycle is not None:
+                on_cycle(cycle, changes[-1])
+            if changes[-1] < sim.warmup_tol_m:
+                state = new
+                converged = True
+                break
+        elif on_cycle is not None:
+            on_cycle(cycle, float("nan"))
+        state = new
+    cycles = cycle if sim.warmup_max_cycles > 0 else 0
+    if state is None:
+        state = PistonDynamics(cfg, gas_pressure).initial(start)
+    state = replace(state, step=0, time_s=0.0, theta_rad=start)
+    return WarmupResult(converged, cycles, tuple(changes), sim.warmup_tol_m, state, tuple(mesh),
+                        sim.warmup_step_deg)

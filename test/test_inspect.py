@@ -1,0 +1,421 @@
+"""``pistontribo inspect`` on synthetic bags written in the recorder's exact layouts.
+
+The bag is built here with rosbags' Writer (MCAP, rosbag2 version 9, Jazzy typestore, so every
+channel carries its ros2msg schema).  Expected values are computed in this file straight from
+the messages (read back with rosbags' AnyReader, not with inspect's reader).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pistontribo_ros import layouts
+from pistontribo_ros.core.config import default_config_path, load_config
+from pistontribo_ros.tools import inspect as ins
+
+rosbags = pytest.importorskip("rosbags")
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+T = TS.types
+SIDES = ("major", "minor")
+NX, NY = 240, 40  # 38 kB per image: the bag spans several 1 MiB chunks (truncation test)
+ANGLES_DEG = np.arange(-6.0, 18.0, 2.0)  # 12 steps, TDC at index 3
+OMEGA = 18000 * 2 * math.pi / 60
+
+
+def _stamp(time_s):
+    ns = int(round((ins.SIM_TIME_ORIGIN_S + time_s) * 1e9))
+    return ns, T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def _record(fields, values):
+    mad = T["std_msgs/msg/MultiArrayDimension"](label=layouts.label(fields), size=len(fields), stride=len(fields))
+    return T["std_msgs/msg/Float64MultiArray"](
+        layout=T["std_msgs/msg/MultiArrayLayout"](dim=[mad], data_offset=0),
+        data=np.array([float(values[k]) for k in fields], dtype=np.float64))
+
+
+def _image(arr, stamp, side):
+    a = np.ascontiguousarray(arr, dtype="<f4")
+    hdr = T["std_msgs/msg/Header"](stamp=stamp, frame_id=side)
+    return T["sensor_msgs/msg/Image"](header=hdr, height=a.shape[0], width=a.shape[1], encoding="32FC1",
+                                      is_bigendian=0, step=4 * a.shape[1],
+                                      data=np.frombuffer(a.tobytes(), dtype=np.uint8))
+
+
+def _string(obj):
+    return T["std_msgs/msg/String"](data=obj if isinstance(obj, str) else json.dumps(obj))
+
+
+def _state(step, it, th):
+    t = th / OMEGA
+    r = 0.02214
+    x_dot = -r * OMEGA * (math.sin(th) + 0.5 * r / 0.105 * math.sin(2 * th))
+    vals = {k: 0.0 for k in layouts.STATE_FIELDS}
+    vals.update(step=step, iteration=it, time_s=t, crank_angle_rad=th, x_dot_m_s=x_dot,
+                e_t_m=(5 + 3 * math.sin(th + 0.1 * it)) * 1e-6, e_b_m=(-4 + 2 * math.cos(th)) * 1e-6,
+                gas_pressure_Pa=1e5 + 12e6 * math.exp(-((math.degrees(th) - 10.0) / 8.0) ** 2),
+                side_force_N=800 * math.sin(th + 0.3), reaction_force_N=-700 * math.sin(th + 0.3),
+                reaction_moment_Nm=0.5 * math.cos(th), friction_N=-20 * math.cos(th),
+                converged=1.0 if it else 0.0)
+    vals["tilt_rad"] = (vals["e_t_m"] - vals["e_b_m"]) / 0.033
+    return vals
+
+
+def _reaction(side, step, it, th, x_dot):
+    sgn = 1.0 if side == "major" else -1.0
+    k = 1.0 + 0.1 * it + (0.3 if side == "minor" else 0.0)
+    d = math.degrees(th)
+    vals = {f: 0.0 for f in layouts.REACTION_FIELDS}
+    vals.update(step=step, iteration=it, time_s=th / OMEGA, crank_angle_rad=th, side_sign=sgn,
+                force_z_N=-sgn * 500 * k * (1 + 0.1 * d), moment_Nm=0.3 * k * math.sin(th),
+                friction_N=15 * k * math.cos(th), converged=float(it == 2), iterations=3 + it)
+    vals["skirt_min_film_m"] = (20 + 0.3 * (d - 4) ** 2 / k) * 1e-6
+    vals["oil_ring_min_film_m"] = (1.5 + 0.02 * (d + 1) ** 2 * k) * 1e-6
+    vals["compression_ring_min_film_m"] = (1.0 + 0.01 * (d - 9) ** 2 + 0.2 * it) * 1e-6
+    vals["min_film_m"] = min(vals[f"{c}_min_film_m"] for c in layouts.CONTACTS)
+    vals["skirt_peak_pressure_Pa"] = 1.2e6 * k * (1 + 0.05 * abs(d - 1))
+    vals["oil_ring_peak_pressure_Pa"] = 1.0e6 * k
+    vals["compression_ring_peak_pressure_Pa"] = 2e5 + 10e6 * math.exp(-((d - 10) / 8) ** 2) * k
+    vals["skirt_share_load_N"] = abs(vals["force_z_N"])
+    vals["skirt_load_N"] = abs(vals["force_z_N"])
+    vals["oil_ring_load_N"] = 240.0 * k
+    vals["compression_ring_load_N"] = 30 + 1500 * math.exp(-((d - 10) / 8) ** 2) * k
+    vals["load_N"] = sum(vals[f"{c}_load_N"] for c in ("skirt_share", "oil_ring", "compression_ring"))
+    vals["friction_power_W"] = abs(vals["friction_N"] * x_dot)
+    return vals
+
+
+def _fields(side, step, th):
+    i = np.arange(NX)[:, None]
+    j = np.arange(NY)[None, :]
+    p = 1e6 * (1 + step) * np.exp(-((i - NX / 2) / 30.0) ** 2) * np.cos((j - NY / 2) / NY * 2.5) ** 2
+    h = 20e-6 + 1e-7 * (i - NX / 3) ** 2 / 100 + 1e-6 * step + (0 if side == "major" else 3e-6)
+    h = h + 0 * j
+    return p, h, 1e-9 * p / 1e6
+
+
+def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True):
+    """Synthetic rosbag2/MCAP bag in the recorder's layouts; returns the bag directory."""
+    cfg_text = Path(default_config_path()).read_text()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+
+        def conn(topic, typ):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=TS)
+            return conns[topic]
+
+        def put(topic, typ, msg, ns):
+            w.write(conn(topic, typ), ns, TS.serialize_cdr(msg, typ))
+
+        S, F64, IMG = "std_msgs/msg/String", "std_msgs/msg/Float64MultiArray", "sensor_msgs/msg/Image"
+        t0 = math.radians(angles_deg[0]) / OMEGA
+        ns0, _ = _stamp(t0)
+        if with_run_info:
+            put(layouts.RUN_INFO, S, _string({"params_file_text": cfg_text, "version": "0.1.0-test",
+                                              "solver": {"mesh_nx": NX, "mesh_ny": NY}}), ns0)
+        put(layouts.WARMUP, S, _string({"cycles": 3, "converged": True}), ns0)
+        for side in SIDES:
+            grid = {"nx": NX, "ny": NY, "dx_m": 0.033 / (NX - 1), "dy_m": 0.149 / (NY - 1), "x0_m": 0.0,
+                    "y0_m": -0.0745, "axes": ["x (axial, from skirt bottom)", "y (circumferential)"],
+                    "units": {"pressure": "Pa", "film": "m", "deflection": "m"},
+                    "fields": ["pressure", "film", "deflection"], "side": side,
+                    "contacts": {"skirt": [0.0, 0.022], "oil_ring": [0.0247, 0.0263],
+                                 "compression_ring": [0.029, 0.030]}}
+            put(layouts.side_topic(side, "grid"), S, _string(grid), ns0)
+        for step, deg in enumerate(angles_deg):
+            th = math.radians(deg)
+            ns, stamp = _stamp(th / OMEGA)
+            put(layouts.CLOCK, "rosgraph_msgs/msg/Clock", T["rosgraph_msgs/msg/Clock"](clock=stamp), ns)
+            for it in range(3):
+                st = _state(step, it, th)
+                put(layouts.TRIAL_STATE, F64, _record(layouts.STATE_FIELDS, st), ns + it)
+                for side in SIDES:
+                    put(layouts.side_topic(side, "reaction"), F64,
+                        _record(layouts.REACTION_FIELDS, _reaction(side, step, it, th, st["x_dot_m_s"])), ns + it)
+            put(layouts.STATE, F64, _record(layouts.STATE_FIELDS, _state(step, 2, th)), ns + 3)
+            for side in SIDES:
+                for leaf, arr in zip(layouts.FIELD_LEAVES, _fields(side, step, th)):
+                    put(layouts.side_topic(side, leaf), IMG, _image(arr, stamp, side), ns + 4)
+    return path
+
+
+# ----------------------------------------------------------------------------- expected values
+def read_direct(bag):
+    """Converged states and reactions straight from the messages (rosbags AnyReader)."""
+    states, reacts, info = {}, {s: {} for s in SIDES}, {}
+    with AnyReader([Path(bag)], default_typestore=TS) as r:
+        for c, _ts, raw in r.messages():
+            msg = r.deserialize(raw, c.msgtype)
+            if c.topic == layouts.STATE:
+                d = dict(zip(msg.layout.dim[0].label.split(","), msg.data))
+                states[int(d["step"])] = d
+            elif c.topic.endswith("/reaction"):
+                d = dict(zip(msg.layout.dim[0].label.split(","), msg.data))
+                side = c.topic.split("/")[2]
+                prev = reacts[side].get(int(d["step"]))
+                if prev is None or d["iteration"] > prev["iteration"]:
+                    reacts[side][int(d["step"])] = d
+            elif c.topic == layouts.RUN_INFO:
+                info = json.loads(msg.data)
+    return states, reacts, info
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    return make_bag(tmp_path_factory.mktemp("bags") / "run1")
+
+
+@pytest.fixture(scope="module")
+def inspected(bag, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out")
+    return ins.inspect_bag(bag, out, log=lambda *_: None)
+
+
+def _row(rows, side, contact):
+    (r,) = [x for x in rows if x["side"] == side and x["contact"] == contact]
+    return r
+
+
+def test_table_values_equal_direct_computation(bag, inspected):
+    states, reacts, _info = read_direct(bag)
+    cfg = load_config(default_config_path())
+    v_d = math.pi / 4 * cfg.engine.cylinder_bore_m ** 2 * 2 * cfg.engine.crank_radius_m
+    rows = inspected["rows"]
+    assert len(inspected["run"].states) == len(ANGLES_DEG)
+    total_w = 0.0
+    for side in SIDES:
+        recs = [reacts[side][s] for s in sorted(reacts[side])]
+        assert all(r["iteration"] == 2 for r in recs)  # highest iteration taken as converged
+        for c in layouts.CONTACTS:
+            row = _row(rows, side, c)
+            film = np.array([r[f"{c}_min_film_m"] for r in recs])
+            i = int(np.argmin(film))
+            assert row["min_film_m"] == pytest.approx(film[i], rel=1e-12)
+            assert math.degrees(row["crank_angle_at_min_film_rad"]) == pytest.approx(ANGLES_DEG[i])
+            assert row["peak_pressure_Pa"] == pytest.approx(max(r[f"{c}_peak_pressure_Pa"] for r in recs))
+            lkey = "skirt_share_load_N" if c == "skirt" else f"{c}_load_N"
+            loads = np.array([r[lkey] for r in recs])
+            assert row["peak_load_N"] == pytest.approx(loads.max())
+            # regime groups at the peak-load step, written out independently
+            k = int(np.argmax(loads))
+            u = abs(states[int(recs[k]["step"])]["x_dot_m_s"]) / 2
+            if c == "skirt":
+                R = cfg.skirt.barrel_radius_m
+            else:
+                ring = cfg.rings.oil_control if c == "oil_ring" else cfg.rings.compression
+                R = (ring.width_m / 2) ** 2 / (2 * ring.crown_height_m)
+            L = math.pi * cfg.engine.cylinder_bore_m / 2  # 180 deg arc per side
+            w = loads[k] / L
+            eta, E = cfg.lubricant.viscosity_Pa_s, cfg.elastic.reduced_modulus_Pa
+            alpha = cfg.lubricant.roelands_z * (math.log(eta) + 9.67) * 5.1e-9
+            g_v = alpha * w ** 1.5 / (R * math.sqrt(eta * u))
+            g_e = w / math.sqrt(E * eta * u * R)
+            assert row["g_V_at_peak_load"] == pytest.approx(g_v, rel=1e-9)
+            assert row["g_E_at_peak_load"] == pytest.approx(g_e, rel=1e-9)
+            expect = ("V" if g_v > 5.07 else "I") + ("E" if g_e > 2.38 else "R")
+            assert row["regime_at_peak_load"] == expect
+        t = np.array([r["time_s"] for r in recs])
+        p = np.abs([r["friction_power_W"] for r in recs])
+        work = float(np.trapezoid(p, t))
+        total_w += work
+        row = _row(rows, side, "all")
+        assert row["friction_work_J"] == pytest.approx(work, rel=1e-12)
+        assert row["mean_friction_power_W"] == pytest.approx(work / (t[-1] - t[0]), rel=1e-12)
+        assert row["fmep_Pa"] == pytest.approx(work / v_d, rel=1e-12)
+    assert _row(rows, "both", "all")["fmep_Pa"] == pytest.approx(total_w / v_d, rel=1e-12)
+
+
+def test_main_prints_table_and_exit_zero(bag, tmp_path, capsys):
+    assert ins.main([str(bag), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    states, reacts, _ = read_direct(bag)
+    recs = [reacts["major"][s] for s in sorted(reacts["major"])]
+    film = min(r["skirt_min_film_m"] for r in recs)
+    line = [x for x in out.splitlines() if x.startswith("major") and " skirt " in x][0]
+    assert f"{film * 1e6:.3f}" in line
+    assert f"{max(r['skirt_peak_pressure_Pa'] for r in recs) * 1e-6:.3f}" in line
+    for words in ("oil-control ring", "compression ring", "FMEP [kPa]", "min film [um]", "regime"):
+        assert words in out
+    assert "truncated" not in out
+
+
+EXPECTED_FILES = [
+    "timeseries.csv", "summary.csv", "secondary_motion.png", "reactions.png", "min_film.png",
+    "pressure_map_major_tdc.png", "pressure_map_minor_tdc.png", "pressure_map_major_max_combustion.png",
+    "pressure_map_minor_max_combustion.png", "pressure_surface_major_tdc.png",
+    "pressure_surface_major_max_combustion.png", "central_pressure_tdc.png", "central_film_tdc.png",
+    "central_pressure_max_combustion.png", "central_film_max_combustion.png", "central_pressure_tdc.csv",
+    "central_film_tdc.csv", "central_pressure_max_combustion.csv", "central_film_max_combustion.csv",
+]
+
+
+def test_every_expected_file_written_and_non_empty(inspected):
+    out = inspected["out"]
+    for name in EXPECTED_FILES:
+        f = out / name
+        assert f.is_file(), name
+        assert f.stat().st_size > 0, name
+        if name.endswith(".png"):
+            assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert {Path(f).name for f in inspected["files"]} == set(EXPECTED_FILES)
+
+
+def test_timeseries_csv_has_units_and_message_values(bag, inspected):
+    states, reacts, _ = read_direct(bag)
+    with open(inspected["out"] / "timeseries.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    header = list(rows[0])
+    for col in ("crank_angle_deg", "e_t_m", "e_b_m", "tilt_rad", "major_force_z_N", "minor_moment_Nm",
+                "major_friction_N", "major_skirt_min_film_m", "minor_oil_ring_min_film_m",
+                "major_compression_ring_min_film_m", "reaction_force_N", "reaction_moment_Nm"):
+        assert col in header
+    unitless = [h for h in header if h != "step" and not h.endswith(("_deg", "_m", "_rad", "_N", "_Nm", "_Pa", "_W", "_s", "_m_s"))]
+    assert not unitless, unitless
+    assert len(rows) == len(states)
+    for row in rows:
+        s = int(row["step"])
+        assert float(row["crank_angle_deg"]) == pytest.approx(math.degrees(states[s]["crank_angle_rad"]))
+        assert float(row["e_t_m"]) == states[s]["e_t_m"]
+        assert float(row["tilt_rad"]) == states[s]["tilt_rad"]
+        assert float(row["minor_compression_ring_min_film_m"]) == reacts["minor"][s]["compression_ring_min_film_m"]
+
+
+def test_field_steps_and_central_lines(bag, inspected):
+    run = inspected["run"]
+    picks = ins.pick_field_steps(run)
+    assert math.degrees(picks["tdc"]["crank_angle_rad"]) == pytest.approx(0.0)
+    assert math.degrees(picks["max_combustion"]["crank_angle_rad"]) == pytest.approx(10.0)  # gas peak
+    with open(inspected["out"] / "central_pressure_tdc.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == NX
+    step = int(picks["tdc"]["step"])
+    p, h, _ = _fields("major", step, 0.0)
+    got = np.array([float(r["major_pressure_Pa"]) for r in rows])
+    np.testing.assert_allclose(got, p[:, NY // 2].astype(np.float32), rtol=1e-6)
+    assert float(rows[-1]["axial_position_m"]) == pytest.approx(0.033)
+
+
+def _truncate(src: Path, dst: Path, frac: float, keep_metadata: bool) -> Path:
+    shutil.copytree(src, dst)
+    (mc,) = dst.glob("*.mcap")
+    data = mc.read_bytes()
+    mc.write_bytes(data[: int(len(data) * frac)])
+    if not keep_metadata:
+        (dst / "metadata.yaml").unlink()
+    return dst
+
+
+@pytest.mark.parametrize("keep_metadata", [True, False])
+def test_truncated_bag_is_read_as_far_as_it_goes(bag, tmp_path, keep_metadata, capsys):
+    cut = _truncate(bag, tmp_path / "cut", 0.6, keep_metadata)
+    with pytest.raises(Exception):  # a plain rosbags reader cannot open it ...
+        with AnyReader([cut], default_typestore=TS) as r:
+            list(r.messages())
+    run = ins.read_run(cut)  # ... inspect can
+    assert run.stats.get("truncated")
+    states, reacts, _ = read_direct(bag)
+    n = len(run.states)
+    assert 0 < n < len(states)
+    for s in run.states:
+        assert s == pytest.approx(states[int(s["step"])])
+    assert ins.main([str(cut), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "truncated" in out
+    assert (tmp_path / "o" / "timeseries.csv").stat().st_size > 0
+
+
+def test_bare_mcap_file_is_accepted(bag, tmp_path):
+    (mc,) = Path(bag).glob("*.mcap")
+    run = ins.read_run(mc)
+    assert len(run.states) == len(ANGLES_DEG)
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty_dir", "text_file", "yaml_only"])
+def test_not_a_bag_errors_clearly(tmp_path, kind, capsys):
+    p = tmp_path / "thing"
+    if kind == "empty_dir":
+        p.mkdir()
+    elif kind == "text_file":
+        p.write_text("crank_angle_deg,pressure_Pa\n0,1e5\n")
+    elif kind == "yaml_only":
+        p.mkdir()
+        (p / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    assert ins.main([str(p)]) == 2
+    err = capsys.readouterr().err
+    assert str(p) in err
+    assert "error" in err
+    reason = {"missing": "no such file", "empty_dir": "no .mcap", "text_file": "not an MCAP file",
+              "yaml_only": "no .mcap"}[kind]
+    assert reason in err
+
+
+def test_bag_without_state_errors_clearly(tmp_path, capsys):
+    p = tmp_path / "empty_run"
+    with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(layouts.RUN_INFO, "std_msgs/msg/String", typestore=TS)
+        w.write(c, 1, TS.serialize_cdr(_string({"version": "x"}), "std_msgs/msg/String"))
+    assert ins.main([str(p)]) == 2
+    assert "no converged state" in capsys.readouterr().err
+
+
+def test_mcap_library_finds_ros2msg_schema_on_every_channel(bag):
+    from mcap.reader import make_reader
+
+    (mc,) = Path(bag).glob("*.mcap")
+    with open(mc, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.channels
+    topics = set()
+    for ch in summary.channels.values():
+        sc = summary.schemas[ch.schema_id]
+        assert sc.encoding == "ros2msg", ch.topic
+        assert sc.data, ch.topic
+        assert ch.message_encoding == "cdr"
+        topics.add(ch.topic)
+    assert layouts.STATE in topics and layouts.side_topic("minor", "film") in topics
+    with open(mc, "rb") as fh:
+        n = sum(1 for _ in make_reader(fh).iter_messages())
+    assert n > 0
+
+
+def test_regime_classification_corners():
+    assert ins.classify_regime(1.0, 1.0) == "IR"
+    assert ins.classify_regime(10.0, 1.0) == "VR"
+    assert ins.classify_regime(1.0, 10.0) == "IE"
+    assert ins.classify_regime(100.0, 100.0) == "VE"
+    assert ins.classify_regime(float("nan"), 1.0) == ""
+    # the boundaries are where the limiting films meet (Hamrock's rectangular-conjunction forms)
+    assert 1.66 * ins.G_V_PIEZO ** (2 / 3) == pytest.approx(4.9)
+    assert 2.45 * ins.G_E_ELASTIC ** 0.8 == pytest.approx(4.9)
+    assert ins.regime_groups(0.0, 1.0, 1.0, 1.0, 0.01, 1e-8, 1e11) != ins.regime_groups(1.0, 1.0, 1.0, 1.0, 0.01, 1e-8, 1e11)
+    assert all(math.isnan(g) for g in ins.regime_groups(100.0, 0.0, 1.0, 1.0, 0.01, 1e-8, 1e11))
+
+
+def test_displacement_volume_matches_paper():
+    cfg = load_config(default_config_path())
+    # pi/4 * (95.065 mm)^2 * 2 * 22.14 mm = 314.3 cm^3 per cylinder; the paper's 2.997 L / 10
+    # cylinders is 299.7 cm^3 (5 % less: its bore and crank radius do not give its displacement)
+    assert ins.displacement_volume_m3(cfg) == pytest.approx(3.14296e-4, rel=1e-5)
+    assert ins.displacement_volume_m3(cfg) * 10 == pytest.approx(2.997e-3, rel=0.06)
+
+
+def test_module_runs_with_python_m(bag, tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "pistontribo_ros.tools.inspect", str(bag), "--out", str(tmp_path / "m")],
+                       capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "compression ring" in r.stdout

@@ -419,3 +419,64 @@ def test_module_runs_with_python_m(bag, tmp_path):
                        capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=300)
     assert r.returncode == 0, r.stderr
     assert "compression ring" in r.stdout
+
+
+# ----------------------------------------------------------------------------- examples/
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _run_example(args, cwd):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_examples_run_on_a_bag(bag, tmp_path):
+    root = EXAMPLES.parent
+    out = _run_example([EXAMPLES / "read_topic_numpy.py", bag], root)
+    assert "/piston/state: 12 records" in out
+    out = _run_example([EXAMPLES / "read_topic_numpy.py", bag, layouts.side_topic("major", "reaction")], root)
+    assert "12 records" in out  # converged only: one per step
+    png = tmp_path / "f.png"
+    _run_example([EXAMPLES / "plot_field_at_angle.py", bag, "--deg", "10", "--field", "film", "--out", png], root)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    csv_path = tmp_path / "ts.csv"
+    _run_example([EXAMPLES / "export_timeseries.py", bag, csv_path], root)
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    states, reacts, _ = read_direct(bag)
+    assert len(rows) == len(states)
+    assert float(rows[5]["minor_skirt_min_film_m"]) == reacts["minor"][5]["skirt_min_film_m"]
+
+
+def test_foxglove_layout_is_current_and_indices_match_layouts(tmp_path):
+    fresh = tmp_path / "layout.json"
+    _run_example([EXAMPLES / "make_foxglove_layout.py", fresh], EXAMPLES.parent)
+    shipped = json.loads((EXAMPLES / "foxglove_layout.json").read_text())
+    assert json.loads(fresh.read_text()) == shipped, "regenerate examples/foxglove_layout.json"
+    cfg = shipped["configById"]
+    images = {c["imageMode"]["imageTopic"] for k, c in cfg.items() if k.startswith("Image!")}
+    assert images == {layouts.side_topic(s, f) for s in SIDES for f in ("pressure", "film")}
+    import re
+
+    n = 0
+    for key, c in cfg.items():
+        if not key.startswith("Plot!"):
+            continue
+        for p in c["paths"]:
+            topic, idx = re.fullmatch(r"(.+)\.data\[(\d+)\]", p["value"]).groups()
+            fields = layouts.STATE_FIELDS if topic == layouts.STATE else layouts.REACTION_FIELDS
+            assert topic == layouts.STATE or topic.endswith("/reaction")
+            assert fields[int(idx)] in p["label"], (p["value"], p["label"])
+            n += 1
+    labels = " ".join(p["label"] for k, c in cfg.items() if k.startswith("Plot!") for p in c["paths"])
+    for name in ("e_t_m", "e_b_m", "tilt_rad", "force_z_N", "skirt_min_film_m", "compression_ring_min_film_m"):
+        assert name in labels
+    # the layout tree references every panel exactly once
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(shipped["layout"])) == sorted(cfg)
+    assert n >= 12

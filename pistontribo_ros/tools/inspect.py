@@ -442,7 +442,7 @@ def _fmt(v, scale=1.0, nd=2):
 TABLE_COLUMNS = (
     ("side", 6), ("contact", 17), ("min film [um]", 13), ("at [deg]", 9), ("peak p [MPa]", 12),
     ("peak load [N]", 13), ("at [deg]", 9), ("P_f mean [W]", 12), ("FMEP [kPa]", 10),
-    ("regime (share of steps)", 30), ("@peak load", 10),
+    ("regime (share of steps)", 30), ("@peak load", 10), ("g_V", 8), ("g_E", 8),
 )
 
 
@@ -465,10 +465,16 @@ def table_lines(rows) -> list:
             _fmt(r.get("fmep_Pa"), 1e-3, 3),
             reg if r["contact"] != "all" else "",
             r.get("regime_at_peak_load", "") or ("-" if r["contact"] != "all" else ""),
+            _sci(r.get("g_V_at_peak_load")) if r["contact"] != "all" else "",
+            _sci(r.get("g_E_at_peak_load")) if r["contact"] != "all" else "",
         ]
         lines.append(" ".join(f"{v:>{w}}" if i > 1 else f"{v:<{w}}"
                               for i, (v, (_n, w)) in enumerate(zip(vals, TABLE_COLUMNS))))
     return lines
+
+
+def _sci(v):
+    return "-" if v is None or not math.isfinite(v) else f"{v:.1e}"
 
 
 def _deg(rad):
@@ -870,7 +876,8 @@ def main(argv=None) -> int:
         print(line)
     print()
     print("regimes: IR iso-viscous rigid, VR piezo-viscous rigid, IE iso-viscous elastic, "
-          "VE piezo-viscous elastic (Johnson/Hamrock groups; see docs/inspect.md)")
+          "VE piezo-viscous elastic (Johnson/Hamrock groups; see docs/inspect.md); shares over the steps "
+          f"with entrainment speed >= {REVERSAL_SPEED_M_S} m/s (reversal steps are pure squeeze, not classified)")
     print("FMEP contribution = friction work over the window / V_d of one cylinder")
     print(f"wrote {len(res['files'])} files to {res['out']}")
     return 0

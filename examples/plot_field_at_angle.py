@@ -7,8 +7,9 @@
 The fields are sensor_msgs/Image 32FC1, one pixel per mesh node: rows = axial index i (nx,
 from the skirt bottom up), columns = circumferential index j (ny, centred on the thrust
 axis); header.stamp = simulated time, header.frame_id = side.  The grid message
-/lubrication/<side>/grid (std_msgs/String, JSON) gives the node spacing dx_m, dy_m and the
-origin x0_m, y0_m.  The crank angle of each step comes from /piston/state (its time_s gives
+/lubrication/<side>/grid (std_msgs/String, JSON) describes them: "grid" is the solver mesh
+(nx, ny, dx_m, dy_m), "image" the published image (height, width, row_spacing_m,
+col_spacing_m, x0_m, y0_m; images may be decimated in space).  The crank angle of each step comes from /piston/state (its time_s gives
 the stamp of that step's images).
 """
 
@@ -74,8 +75,9 @@ def main():
         raise SystemExit(f"{a.bag}: no {image_topic} images")
 
     nx, ny = field.shape
-    x_mm = (grid.get("x0_m", 0.0) + grid.get("dx_m", 1e-3) * np.arange(nx)) * 1e3
-    y_mm = (grid.get("y0_m", 0.0) + grid.get("dy_m", 1e-3) * np.arange(ny)) * 1e3
+    img = grid.get("image", {})  # the published image: node spacing after decimation (stride)
+    x_mm = (img.get("x0_m", 0.0) + img.get("row_spacing_m", 1e-3) * np.arange(nx)) * 1e3
+    y_mm = (img.get("y0_m", 0.0) + img.get("col_spacing_m", 1e-3) * np.arange(ny)) * 1e3
     scale, label = SCALE[a.field]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [3, 2]})
     m = ax1.pcolormesh(y_mm, x_mm, field * scale, shading="auto")

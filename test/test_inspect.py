@@ -127,12 +127,16 @@ def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True):
                                               "solver": {"mesh_nx": NX, "mesh_ny": NY}}), ns0)
         put(layouts.WARMUP, S, _string({"cycles": 3, "converged": True}), ns0)
         for side in SIDES:
-            grid = {"nx": NX, "ny": NY, "dx_m": 0.033 / (NX - 1), "dy_m": 0.149 / (NY - 1), "x0_m": 0.0,
-                    "y0_m": -0.0745, "axes": ["x (axial, from skirt bottom)", "y (circumferential)"],
-                    "units": {"pressure": "Pa", "film": "m", "deflection": "m"},
-                    "fields": ["pressure", "film", "deflection"], "side": side,
-                    "contacts": {"skirt": [0.0, 0.022], "oil_ring": [0.0247, 0.0263],
-                                 "compression_ring": [0.029, 0.030]}}
+            # the lubrication node's format: solver grid + published image description
+            g = {"nx": NX, "ny": NY, "dx_m": 0.033 / (NX - 1), "dy_m": 0.149 / (NY - 1), "x0_m": 0.0,
+                 "y0_m": -0.0745, "rows": "axial x", "cols": "circumferential y",
+                 "fields": {"pressure": "Pa", "film": "m", "deflection": "m"},
+                 "contacts_axial_range_m": {"skirt": [0.0, 0.022], "oil_ring": [0.0247, 0.0263],
+                                            "compression_ring": [0.029, 0.030]}}
+            grid = {"side": side, "frame_id": side, "grid": g,
+                    "image": {"encoding": "32FC1", "height": NX, "width": NY, "row_spacing_m": g["dx_m"],
+                              "col_spacing_m": g["dy_m"], "x0_m": 0.0, "y0_m": g["y0_m"]},
+                    "decimation": {"every_n_steps": 1, "stride": 1}}
             put(layouts.side_topic(side, "grid"), S, _string(grid), ns0)
         for step, deg in enumerate(angles_deg):
             th = math.radians(deg)
@@ -480,3 +484,18 @@ def test_foxglove_layout_is_current_and_indices_match_layouts(tmp_path):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
     assert sorted(leaves(shipped["layout"])) == sorted(cfg)
     assert n >= 12
+
+
+def test_grid_axes_follow_the_image_decimation():
+    g = {"nx": 9, "ny": 5, "dx_m": 0.001, "dy_m": 0.002, "x0_m": 0.0, "y0_m": -0.004,
+         "contacts_axial_range_m": {"skirt": [0.0, 0.005], "oil_ring": None, "compression_ring": [0.007, 0.008]}}
+    msg = {"grid": g, "image": {"height": 5, "width": 3, "row_spacing_m": 0.002, "col_spacing_m": 0.004,
+                                "x0_m": 0.0, "y0_m": -0.004}}
+    x, y = ins.grid_axes(msg, 5, 3)  # decimated image (stride 2)
+    np.testing.assert_allclose(x, [0, 0.002, 0.004, 0.006, 0.008])
+    np.testing.assert_allclose(y, [-0.004, 0.0, 0.004])
+    x, y = ins.grid_axes(msg, 9, 5)  # full-precision array
+    np.testing.assert_allclose(x[-1], 0.008)
+    np.testing.assert_allclose(y, [-0.004, -0.002, 0.0, 0.002, 0.004])
+    assert ins._orient(np.zeros((3, 5)), msg).shape == (5, 3)
+    assert ins.contact_ranges(msg) == {"skirt": (0.0, 0.005), "compression_ring": (0.007, 0.008)}

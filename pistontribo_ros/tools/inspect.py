@@ -577,15 +577,41 @@ def pick_field_steps(run: Run) -> dict:
     return out
 
 
-def grid_axes(grid: dict, nx: int, ny: int):
-    """(x_m (nx,), y_m (ny,)): axial position from the skirt bottom, circumferential arc length."""
-    def ax(n, d_key, o_key):
-        d = grid.get(d_key)
-        o = grid.get(o_key, 0.0) or 0.0
-        if isinstance(d, (int, float)) and d > 0:
-            return float(o) + float(d) * np.arange(n)
+def grid_axes(grid_msg: dict, nx: int, ny: int):
+    """(x_m (nx,), y_m (ny,)) of a field array: axial position from the skirt bottom and
+    circumferential arc length (centred on the thrust axis).
+
+    ``grid_msg`` is the /lubrication/<side>/grid JSON: the solver grid under ``grid`` (nx, ny,
+    dx_m, dy_m, x0_m, y0_m) and the published image under ``image`` (height, width,
+    row_spacing_m, col_spacing_m: the images may be decimated by a stride).  A flat message
+    with the grid keys at the top level is read too.  The spacing is the one whose node count
+    matches the array; without a match, node indices are returned.
+    """
+    g = grid_msg.get("grid") if isinstance(grid_msg.get("grid"), dict) else grid_msg
+    img = grid_msg.get("image") if isinstance(grid_msg.get("image"), dict) else {}
+
+    def ax(n, count_g, d_g, count_i, d_i, o_key):
+        o = float(img.get(o_key, g.get(o_key, 0.0)) or 0.0)
+        for count, d in ((g.get(count_g), g.get(d_g)), (img.get(count_i), img.get(d_i))):
+            if count == n and isinstance(d, (int, float)) and d > 0:
+                return o + float(d) * np.arange(n)
         return np.arange(n, dtype=float)
-    return ax(nx, "dx_m", "x0_m"), ax(ny, "dy_m", "y0_m")
+
+    return (ax(nx, "nx", "dx_m", "height", "row_spacing_m", "x0_m"),
+            ax(ny, "ny", "dy_m", "width", "col_spacing_m", "y0_m"))
+
+
+def _orient(arr, grid_msg):
+    """Transpose a field that arrives as (ny, nx) instead of (nx, ny) rows = axial."""
+    if arr is None:
+        return None
+    g = grid_msg.get("grid") if isinstance(grid_msg.get("grid"), dict) else grid_msg
+    img = grid_msg.get("image") if isinstance(grid_msg.get("image"), dict) else {}
+    rows = {g.get("nx"), img.get("height")} - {None}
+    cols = {g.get("ny"), img.get("width")} - {None}
+    if rows and arr.shape[0] not in rows and arr.shape[0] in cols and arr.shape[1] in rows:
+        return arr.T
+    return arr
 
 
 def contact_ranges(grid: dict) -> dict:
@@ -755,11 +781,8 @@ def write_field_outputs(run: Run, out: Path, log=print) -> list:
             h = fields["film"].get(t)
             if p is None and h is None:
                 continue
+            p, h = _orient(p, grid), _orient(h, grid)
             ref = p if p is not None else h
-            if int(grid.get("nx", ref.shape[0])) != ref.shape[0] and int(grid.get("ny", -1)) == ref.shape[0]:
-                p = None if p is None else p.T
-                h = None if h is None else h.T
-                ref = ref.T
             nx, ny = ref.shape
             x, y = grid_axes(grid, nx, ny)
             jc = ny // 2

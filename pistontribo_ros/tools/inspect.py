@@ -157,6 +157,7 @@ class Run:
     states: list = field(default_factory=list)  # converged state records, by step
     reactions: dict = field(default_factory=dict)  # side -> converged reaction records, by step
     grids: dict = field(default_factory=dict)  # side -> grid JSON
+    status: dict = field(default_factory=dict)  # last /pistontribo/run_status JSON
     n_trial_states: int = 0
     n_reaction_msgs: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
@@ -180,7 +181,8 @@ def read_run(bag_path) -> Run:
     """One pass over the record topics of a bag (images are not read here)."""
     path = check_bag_path(bag_path)
     run = Run(path=path)
-    topics = {layouts.RUN_INFO, layouts.WARMUP, layouts.STATE, layouts.TRIAL_STATE}
+    run_status = getattr(layouts, "RUN_STATUS", "/pistontribo/run_status")
+    topics = {layouts.RUN_INFO, layouts.WARMUP, layouts.STATE, layouts.TRIAL_STATE, run_status}
     for s in SIDES:
         topics |= {layouts.side_topic(s, "reaction"), layouts.side_topic(s, "grid")}
     states, reactions = [], {s: [] for s in SIDES}
@@ -194,6 +196,8 @@ def read_run(bag_path) -> Run:
                 run.run_info = _json(msg.data)
             elif topic == layouts.WARMUP:
                 run.warmup = _json(msg.data)
+            elif topic == run_status:
+                run.status = _json(msg.data)  # the last one counts
             else:
                 side, leaf = topic.split("/")[2], topic.split("/")[3]
                 if leaf == "reaction":
@@ -224,7 +228,7 @@ def _json(text):
     return out if isinstance(out, dict) else {"_value": out}
 
 
-def read_fields(bag_path, side: str, leaves, times_s, tol_s: float):
+def read_fields(bag_path, side: str, leaves, times_s, tol_s: float, origin_s: float = SIM_TIME_ORIGIN_S):
     """{leaf: {time_s: array (nx, ny)}} of the field images nearest the wanted times.
 
     Images are matched by header stamp (simulated time = SIM_TIME_ORIGIN_S + time_s) within
@@ -242,9 +246,9 @@ def read_fields(bag_path, side: str, leaves, times_s, tol_s: float):
         if is_f64:
             d = msg.layout.dim
             tags = dict(kv.split("=", 1) for kv in d[2].label.split(";") if "=" in kv) if len(d) > 2 else {}
-            t = float(tags.get("time_s", ts * 1e-9 - SIM_TIME_ORIGIN_S))
+            t = float(tags.get("time_s", ts * 1e-9 - origin_s))
         else:
-            t = stamp_ns(msg.header.stamp) * 1e-9 - SIM_TIME_ORIGIN_S
+            t = stamp_ns(msg.header.stamp) * 1e-9 - origin_s
         for tw in want:
             dt = abs(t - tw)
             if dt > tol_s:
@@ -648,6 +652,11 @@ def _plt():
     return plt
 
 
+def _legend(ax):
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+
+
 def plot_secondary_motion(cols, path):
     plt = _plt()
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
@@ -683,7 +692,7 @@ def plot_reactions(cols, sides, path):
     a3.set_xlabel("crank angle [deg] (0 = firing TDC)")
     for a in (a1, a2, a3):
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7)
+        _legend(a)
     fig.suptitle("Film reactions on the piston")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -702,7 +711,7 @@ def plot_min_films(cols, sides, path):
     ax.set_xlabel("crank angle [deg] (0 = firing TDC)")
     ax.set_ylabel("minimum film thickness [um]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend(ax)
     ax.set_title("Minimum film per contact")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -755,13 +764,13 @@ def plot_central_lines(lines, ylabel, scale, title, path, ranges=None, logy=Fals
     ax.set_ylabel(ylabel)
     ax.set_title(title, pad=14)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def write_field_outputs(run: Run, out: Path, log=print) -> list:
+def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
     """Pressure maps / surface and central pressure and film lines at TDC and max combustion."""
     written = []
     picks = pick_field_steps(run)
@@ -771,7 +780,9 @@ def write_field_outputs(run: Run, out: Path, log=print) -> list:
     central = {k: {"pressure": [], "film": []} for k in picks}
     ranges = {}
     for side in SIDES:
-        fields = read_fields(run.path, side, ("pressure", "film"), times.values(), tol)
+        origin = run.run_info.get("sim_time_origin_s", SIM_TIME_ORIGIN_S)
+        origin = float(origin) if isinstance(origin, (int, float)) else SIM_TIME_ORIGIN_S
+        fields = read_fields(run.path, side, ("pressure", "film"), times.values(), tol, origin)
         grid = run.grids.get(side, {})
         ranges = ranges or contact_ranges(grid)
         for key, t in times.items():
@@ -828,9 +839,23 @@ def _write_lines_csv(path, lines, unit_name):
 
 
 # ============================================================================ main
-def inspect_bag(bag_path, out_dir=None, log=print) -> dict:
-    """Read, summarize, write CSV/PNG; returns {'run', 'rows', 'files'}."""
+def inspect_bag(bag_path, out_dir=None, log=None) -> dict:
+    """Read, summarize, write CSV/PNG; returns {'run', 'rows', 'files', 'out', 'notes'}.
+
+    ``log`` (optional callable) also receives each note as it arises.
+    """
+    notes = []
+
+    def note(text):
+        notes.append(text)
+        if log is not None:
+            log(text)
+
     run = read_run(bag_path)
+    for side in SIDES:
+        if not run.reactions.get(side):
+            note(f"note: no reaction records on {layouts.side_topic(side, 'reaction')}; "
+                 f"no {side}-side rows in the table")
     rows = summarize(run)
     out = Path(out_dir) if out_dir else Path(str(run.path).rstrip("/").removesuffix(".mcap") + "_inspect")
     out.mkdir(parents=True, exist_ok=True)
@@ -847,8 +872,8 @@ def inspect_bag(bag_path, out_dir=None, log=print) -> dict:
                      ("min_film.png", lambda p: plot_min_films(cols, run.sides, p))):
         fn(out / name)
         files.append(out / name)
-    files += write_field_outputs(run, out, log=log)
-    return {"run": run, "rows": rows, "files": files, "out": out}
+    files += write_field_outputs(run, out, log=note)
+    return {"run": run, "rows": rows, "files": files, "out": out, "notes": notes}
 
 
 def header_lines(run: Run) -> list:
@@ -860,6 +885,10 @@ def header_lines(run: Run) -> list:
     lines.append(f"converged steps: {len(run.states)} ({cols_deg[0]:.1f} .. {cols_deg[-1]:.1f} deg), "
                  f"trial states: {run.n_trial_states}, reaction messages: "
                  + ", ".join(f"{s} {run.n_reaction_msgs.get(s, 0)}" for s in SIDES))
+    if run.status:
+        st = run.status.get("state", "?")
+        why = run.status.get("reason") or run.status.get("error") or run.status.get("message") or ""
+        lines.append(f"run status: {st}" + (f" ({why})" if why else ""))
     if run.stats.get("truncated") or not run.stats.get("complete", True):
         why = run.stats.get("error") or "no MCAP footer"
         lines.append(f"note: bag is truncated (recorder stopped early); read up to the last complete "
@@ -898,6 +927,8 @@ def main(argv=None) -> int:
     for line in table_lines(res["rows"]):
         print(line)
     print()
+    for line in res["notes"]:
+        print(line)
     print("regimes: IR iso-viscous rigid, VR piezo-viscous rigid, IE iso-viscous elastic, "
           "VE piezo-viscous elastic (Johnson/Hamrock groups; see docs/inspect.md); shares over the steps "
           f"with entrainment speed >= {REVERSAL_SPEED_M_S} m/s (reversal steps are pure squeeze, not classified)")

@@ -29,3 +29,50 @@ def ros_env():
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env
+
+
+def write_params(path, **sections):
+    """Params file with the given overrides ({section: {key: value}}) on top of the core defaults."""
+    import yaml
+
+    doc = {"/**": {"ros__parameters": {"use_sim_time": True, **sections}}}
+    with open(path, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh)
+    return str(path)
+
+
+def node_cmd(module, params, **p):
+    cmd = [PY, "-m", f"pistontribo_ros.nodes.{module}", "--ros-args", "--params-file", str(params)]
+    for k, v in p.items():
+        v = ("true" if v else "false") if isinstance(v, bool) else v
+        cmd += ["-p", f"{k}:={v}"]
+    return cmd
+
+
+def start(cmd, env, log):
+    import subprocess
+
+    fh = open(log, "w", encoding="utf-8")
+    return subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def fake_env(env, **extra):
+    env = dict(env)
+    env["PYTHONPATH"] = HELPERS + os.pathsep + env["PYTHONPATH"]
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def stop_all(procs, timeout=10):
+    import signal
+    import subprocess
+
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

@@ -15,6 +15,8 @@ from pistontribo_ros.core.cosim import CoupledStepper, state_from_record  # noqa
 from pistontribo_ros.core.state import SIDES, PistonState, Reaction, SideReaction, side_sign
 
 SLEEP = float(os.environ.get("FAKE_SOLVE_S", "0"))
+# FAKE_STALL="side:step:seconds": that side sleeps once, at (step, iteration 0), to lose an exchange
+_STALL = os.environ.get("FAKE_STALL", "")
 
 
 @dataclass
@@ -41,6 +43,11 @@ class SideSolver:
     def solve(self, step, iteration, st: PistonState):
         if SLEEP:
             time.sleep(SLEEP)
+        if _STALL and not getattr(self, "_stalled", False):
+            side, n, secs = _STALL.split(":")
+            if side == self.side and int(n) == step and iteration == 0:
+                self._stalled = True
+                time.sleep(float(secs))
         s, C = self.sign, self.C
         ht, hb = C - s * st.e_t_m, C - s * st.e_b_m
         k, c = 2e8, 2e4

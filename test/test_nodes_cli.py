@@ -1,0 +1,78 @@
+"""pistontribo run: bad arguments or a bad config give a clear error (exit 2) before any node starts."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pistontribo_ros import cli
+
+pytestmark = pytest.mark.ros
+CFG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "f1_v10.yaml")
+
+
+def _run(capsys, tmp_path, *argv):
+    out = tmp_path / "out"
+    rc = cli.main(["run", "--output", str(out), *argv])
+    err = capsys.readouterr().err
+    return rc, err, out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--mesh", "40by8"], "--mesh (solver.mesh_nx/solver.mesh_ny): expected NXxNY"),
+    (["--mesh", "3x8"], "--mesh (solver.mesh_nx)"),
+    (["--start-deg", "100", "--end-deg", "0"], "--end-deg (simulation.end_deg): must be greater"),
+    (["--step-deg", "-1"], "--step-deg (simulation.step_deg): must be positive"),
+    (["--start-deg", "0", "--end-deg", "10", "--step-deg", "3"], "does not divide the window"),
+    (["--config", "/nonexistent/x.yaml"], "--config: file not found"),
+    (["--gas", "/nonexistent/bench.csv"], "--gas (gas.source): file not found"),
+    (["--domain-id", "999"], "--domain-id: must be in 0..232"),
+])
+def test_bad_arguments_exit_2_naming_the_argument(capsys, tmp_path, argv, needle):
+    rc, err, out = _run(capsys, tmp_path, *argv)
+    assert rc == 2
+    assert needle in err, err
+    assert not (out / "bag").exists() and not (out / "logs").exists()  # no node was started
+
+
+def test_bad_config_names_the_key(capsys, tmp_path):
+    text = open(CFG, encoding="utf-8").read().replace("radial_clearance_m: 5.75e-5", "radial_clearance_m: -5.75e-5")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    rc, err, out = _run(capsys, tmp_path, "--config", str(bad))
+    assert rc == 2 and "piston.radial_clearance_m" in err and "positive" in err, err
+    assert not (out / "bag").exists()
+    bad.write_text(text.replace("radial_clearance_m: -5.75e-5", "radial_clearance_m: 5.75e-5") + "    bogus_key: 1\n")
+    rc, err, _ = _run(capsys, tmp_path, "--config", str(bad))
+    assert rc == 2 and "bogus_key" in err and "unknown" in err, err
+
+
+def test_malformed_bench_file_is_rejected(capsys, tmp_path):
+    f = tmp_path / "bench.csv"
+    f.write_text("# synthetic\ncrank_angle_deg,pressure_psi\n0,1\n")
+    rc, err, _ = _run(capsys, tmp_path, "--gas", str(f))
+    assert rc == 2 and "--gas" in err and "header" in err, err
+
+
+def test_output_holding_a_bag_is_refused(capsys, tmp_path):
+    (tmp_path / "out" / "bag").mkdir(parents=True)
+    rc, err, _ = _run(capsys, tmp_path)
+    assert rc == 2 and "already holds a bag" in err
+
+
+def test_console_script_exit_code_and_message():
+    r = subprocess.run([sys.executable, "-m", "pistontribo_ros.cli", "run", "--mesh", "x"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "pistontribo run: error: --mesh" in r.stderr
+
+
+def test_effective_params_file_roundtrips(tmp_path):
+    from pistontribo_ros.core.config import load_config
+
+    args = cli._parser().parse_args(["run", "--output", str(tmp_path / "o"), "--mesh", "60x10",
+                                     "--start-deg", "-20", "--end-deg", "20", "--no-warmup"])
+    plan = cli.prepare(args, ["run"])
+    cfg = load_config(plan["params"])
+    assert cfg == plan["cfg"]
+    assert (cfg.solver.mesh_nx, cfg.solver.mesh_ny, cfg.simulation.warmup) == (60, 10, False)
+    assert plan["nsteps"] == 40

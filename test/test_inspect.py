@@ -105,7 +105,16 @@ def _fields(side, step, th):
     return p, h, 1e-9 * p / 1e6
 
 
-def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True):
+def _f64_field(arr, step, time_s):
+    nx, ny = arr.shape
+    D = T["std_msgs/msg/MultiArrayDimension"]
+    dims = [D(label="x", size=nx, stride=nx * ny), D(label="y", size=ny, stride=ny),
+            D(label=f"step={step};time_s={time_s!r}", size=1, stride=1)]
+    return T["std_msgs/msg/Float64MultiArray"](layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0),
+                                               data=np.ascontiguousarray(arr, dtype=np.float64).ravel())
+
+
+def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=False):
     """Synthetic rosbag2/MCAP bag in the recorder's layouts; returns the bag directory."""
     cfg_text = Path(default_config_path()).read_text()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
@@ -152,6 +161,8 @@ def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True):
             for side in SIDES:
                 for leaf, arr in zip(layouts.FIELD_LEAVES, _fields(side, step, th)):
                     put(layouts.side_topic(side, leaf), IMG, _image(arr, stamp, side), ns + 4)
+                    if with_f64:
+                        put(layouts.side_topic(side, leaf + "_f64"), F64, _f64_field(arr, step, th / OMEGA), ns + 4)
     return path
 
 
@@ -499,3 +510,21 @@ def test_grid_axes_follow_the_image_decimation():
     np.testing.assert_allclose(y, [-0.004, -0.002, 0.0, 0.002, 0.004])
     assert ins._orient(np.zeros((3, 5)), msg).shape == (5, 3)
     assert ins.contact_ranges(msg) == {"skirt": (0.0, 0.005), "compression_ring": (0.007, 0.008)}
+
+
+def test_header_stamp_read_from_cdr_bytes_equals_decoded():
+    _ns, stamp = _stamp(0.0123456789)
+    msg = _image(np.ones((3, 2)), stamp, "major")
+    data = TS.serialize_cdr(msg, "sensor_msgs/msg/Image")
+    assert ins._cdr_header_stamp_ns(data) == stamp.sec * 10**9 + stamp.nanosec
+    assert ins._cdr_header_stamp_ns(b"\x00\x05") is None
+
+
+def test_full_precision_fields_are_preferred(tmp_path):
+    bag = make_bag(tmp_path / "f64", angles_deg=np.array([-2.0, 0.0, 2.0, 10.0]), with_f64=True)
+    res = ins.inspect_bag(bag, tmp_path / "o")
+    with open(res["out"] / "central_pressure_tdc.csv", newline="") as fh:
+        got = np.array([float(r["minor_pressure_Pa"]) for r in csv.DictReader(fh)])
+    p, _h, _d = _fields("minor", 1, 0.0)
+    np.testing.assert_array_equal(got, p[:, NY // 2])  # float64, not the 32FC1 image
+    assert not np.array_equal(got, p[:, NY // 2].astype(np.float32).astype(float))

@@ -80,8 +80,8 @@ def check_bag_path(bag_path) -> Path:
     return path
 
 
-def iter_messages(bag_path, topics=None, stats=None):
-    """(topic, msgtype, timestamp_ns, msg) of a complete or cut-off bag.
+def iter_messages(bag_path, topics=None, stats=None, raw=False):
+    """(topic, msgtype, timestamp_ns, msg) of a complete or cut-off bag (``raw``: CDR bytes).
 
     The reading itself is the recorder's ``tools.bagio.iter_messages`` (one implementation
     for the suite: a sequential MCAP scan that stops at the first incomplete record);
@@ -92,7 +92,7 @@ def iter_messages(bag_path, topics=None, stats=None):
     path = check_bag_path(bag_path)
     stats = {} if stats is None else stats
     try:
-        yield from bagio.iter_messages(path, topics=topics, state=stats)
+        yield from bagio.iter_messages(path, topics=topics, state=stats, raw=raw)
     except bagio.BagError as exc:
         raise BagError(str(exc)) from exc
 
@@ -228,41 +228,64 @@ def _json(text):
     return out if isinstance(out, dict) else {"_value": out}
 
 
-def read_fields(bag_path, side: str, leaves, times_s, tol_s: float, origin_s: float = SIM_TIME_ORIGIN_S):
-    """{leaf: {time_s: array (nx, ny)}} of the field images nearest the wanted times.
+def _cdr_header_stamp_ns(data) -> int | None:
+    """Header stamp of a CDR message that starts with std_msgs/Header (Image), undecoded."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    order = "<" if data[1] == 1 else ">"
+    sec = int(np.frombuffer(bytes(data[4:8]), dtype=np.dtype(f"{order}i4"))[0])
+    nsec = int(np.frombuffer(bytes(data[8:12]), dtype=np.dtype(f"{order}u4"))[0])
+    return sec * 1_000_000_000 + nsec
 
-    Images are matched by header stamp (simulated time = SIM_TIME_ORIGIN_S + time_s) within
-    ``tol_s``; the full-precision ``*_f64`` arrays are preferred when recorded.
+
+def read_fields(bag_path, sides, leaves, times_s, tol_s: float, origin_s: float = SIM_TIME_ORIGIN_S):
+    """{side: {leaf: {time_s: array (nx, ny)}}} of the field images nearest the wanted times.
+
+    One pass over the bag.  Images are matched by header stamp (simulated time =
+    ``origin_s`` + time_s) within ``tol_s``, read from the CDR bytes so that only the matched
+    images are decoded; the full-precision ``*_f64`` arrays are preferred when recorded.
     """
+    from rosbags.typesys import Stores, get_typestore
+
+    ts_store = get_typestore(Stores.ROS2_JAZZY)
     want = sorted(set(float(t) for t in times_s))
-    out = {leaf: {} for leaf in leaves}
-    best = {leaf: {} for leaf in leaves}  # leaf -> t -> (dt, is_f64)
+    out = {side: {leaf: {} for leaf in leaves} for side in sides}
+    best = {}  # (side, leaf, t) -> (dt, is_f64)
     topics = {}
-    for leaf in leaves:
-        topics[layouts.side_topic(side, leaf)] = (leaf, False)
-        topics[layouts.side_topic(side, leaf + "_f64")] = (leaf, True)
-    for topic, _typ, ts, msg in iter_messages(bag_path, set(topics)):
-        leaf, is_f64 = topics[topic]
+    for side in sides:
+        for leaf in leaves:
+            topics[layouts.side_topic(side, leaf)] = (side, leaf, False)
+            topics[layouts.side_topic(side, leaf + "_f64")] = (side, leaf, True)
+    for topic, typ, ts, data in iter_messages(bag_path, set(topics), raw=True):
+        side, leaf, is_f64 = topics[topic]
+        msg = None
         if is_f64:
+            msg = ts_store.deserialize_cdr(bytes(data), typ)
             d = msg.layout.dim
             tags = dict(kv.split("=", 1) for kv in d[2].label.split(";") if "=" in kv) if len(d) > 2 else {}
             t = float(tags.get("time_s", ts * 1e-9 - origin_s))
         else:
-            t = stamp_ns(msg.header.stamp) * 1e-9 - origin_s
+            ns = _cdr_header_stamp_ns(data)
+            if ns is None:
+                msg = ts_store.deserialize_cdr(bytes(data), typ)
+                ns = stamp_ns(msg.header.stamp)
+            t = ns * 1e-9 - origin_s
         for tw in want:
             dt = abs(t - tw)
             if dt > tol_s:
                 continue
-            prev = best[leaf].get(tw)
-            if prev is not None and (prev[1] and not is_f64 or prev[0] < dt):
+            prev = best.get((side, leaf, tw))
+            if prev is not None and ((prev[1] and not is_f64) or (prev[1] == is_f64 and prev[0] <= dt)):
                 continue
+            if msg is None:
+                msg = ts_store.deserialize_cdr(bytes(data), typ)
             if is_f64:
                 nx, ny = int(msg.layout.dim[0].size), int(msg.layout.dim[1].size)
                 arr = np.asarray(msg.data, dtype=float).reshape(nx, ny).copy()
             else:
                 arr = image_to_array(msg)
-            best[leaf][tw] = (dt, is_f64)
-            out[leaf][tw] = arr
+            best[(side, leaf, tw)] = (dt, is_f64)
+            out[side][leaf][tw] = arr
     return out
 
 
@@ -779,10 +802,11 @@ def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
     tol = 0.5 * float(np.min(np.diff(t_all))) if len(t_all) > 1 else 1e-6
     central = {k: {"pressure": [], "film": []} for k in picks}
     ranges = {}
+    origin = run.run_info.get("sim_time_origin_s", SIM_TIME_ORIGIN_S)
+    origin = float(origin) if isinstance(origin, (int, float)) else SIM_TIME_ORIGIN_S
+    all_fields = read_fields(run.path, SIDES, ("pressure", "film"), times.values(), tol, origin)
     for side in SIDES:
-        origin = run.run_info.get("sim_time_origin_s", SIM_TIME_ORIGIN_S)
-        origin = float(origin) if isinstance(origin, (int, float)) else SIM_TIME_ORIGIN_S
-        fields = read_fields(run.path, side, ("pressure", "film"), times.values(), tol, origin)
+        fields = all_fields[side]
         grid = run.grids.get(side, {})
         ranges = ranges or contact_ranges(grid)
         for key, t in times.items():

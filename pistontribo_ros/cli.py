@@ -227,7 +227,8 @@ def execute(plan) -> int:
                                                   f"field_every_n_steps:={args.field_every}",
                                                   f"full_precision:={'true' if args.full_precision else 'false'}"] + cosim)))
     if plan["bench"]:
-        specs.append(("bench_replay", _node_cmd("bench_replay_node", params, common + [f"source:={plan['bench']}"])))
+        specs.append(("bench_replay", _node_cmd("bench_replay_node", params, common + [
+            f"source:={plan['bench']}", "min_subscribers:=2"])))
     specs.append(("dynamics", _node_cmd("dynamics_node", params, common + [
         "wait_for_recorder:=true", f"params_file:={params}", f"run_context_file:={plan['ctx']}",
         f"gas_input:={'bench' if plan['bench'] else 'model'}",

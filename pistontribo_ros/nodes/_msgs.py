@@ -28,7 +28,7 @@ from .. import layouts
 # ----------------------------------------------------------------------------- QoS
 EXCHANGE_DEPTH = 50  # trial states / reactions / converged states: one in flight, margin for resends
 FIELDS_DEPTH = 100  # field images: a recorder that lags a few steps loses nothing
-STREAM_DEPTH = 200  # bench samples, joint state, diagnostics
+STREAM_DEPTH = 1000  # bench samples (500 Hz replay), joint state, diagnostics
 CLOCK_DEPTH = 10
 
 

@@ -72,8 +72,9 @@ class BenchReplayNode(Node):
         super().__init__("bench_replay_node")
         declare_core_params(self)
         self.declare_parameter("source", "")
-        self.declare_parameter("rate_hz", 2000.0)
-        self.declare_parameter("cycles", 2)
+        self.declare_parameter("rate_hz", 500.0)
+        self.declare_parameter("cycles", 3)
+        self.declare_parameter("min_subscribers", 1)  # start once this many readers matched
         self.declare_parameter("frame_id", "cylinder")
         self.declare_parameter("exit_on_finish", True)
         self.cfg = config_from_node(self)
@@ -102,8 +103,9 @@ class BenchReplayNode(Node):
         n = len(self.p)
         if self.cycles > 0 and self.i >= self.cycles * n:
             return
-        if self.pub_p.get_subscription_count() < 1:
-            return  # nobody listens yet: keep the first cycle for the consumer
+        need = int(self.get_parameter("min_subscribers").value)
+        if self.i == 0 and min(self.pub_p.get_subscription_count(), self.pub_c.get_subscription_count()) < need:
+            return  # not everybody listens yet: keep the first cycle for the consumers
         for _ in range(self.batch):
             if self.cycles > 0 and self.i >= self.cycles * n:
                 break

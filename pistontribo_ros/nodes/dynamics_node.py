@@ -208,21 +208,32 @@ class DynamicsNode(Node):
                 f"after {self.get_parameter('bench_timeout_s').value:.0f} s ({len(self.bench)} samples)")
 
     def _bench_trace(self):
-        """PressureTrace from the last 720 deg of bench samples, or None if not yet a cycle."""
+        """PressureTrace from the last 720 deg of bench samples, or None if not yet a full cycle.
+
+        Samples are paired by header stamp; a cycle counts only if it has no gap wider than
+        3x its median sample spacing (a lost sample makes the node wait for the next cycle)."""
         if len(self.bench) < 8:
             return None
-        ang = np.degrees(np.unwrap([c for c, _p in self.bench]))
+        pairs = sorted(self.bench)  # by crank angle (continuous, increasing with time)
+        ang = np.degrees(np.unwrap([c for c, _p in pairs]))
         if ang[-1] - ang[0] < 720.0:
             return None
         from ..core.gas import PressureTrace
 
         sel = ang > ang[-1] - 720.0 + 1e-9
         th = np.mod(ang[sel] + 360.0, 720.0) - 360.0
-        p = np.array([pp for _c, pp in self.bench])[sel]
+        p = np.array([pp for _c, pp in pairs])[sel]
         order = np.argsort(th)
         th, p = th[order], p[order]
         keep = np.concatenate([[True], np.diff(th) > 1e-9])
-        return PressureTrace(th[keep], p[keep], source="bench topics")
+        th, p = th[keep], p[keep]
+        gaps = np.diff(np.concatenate([th, [th[0] + 720.0]]))
+        if gaps.max() > 3.0 * np.median(gaps):
+            j = int(np.argmax(gaps))
+            self.get_logger().warning(f"bench cycle has a gap of {gaps[j]:.2f} deg after {th[j]:.2f} deg; "
+                                      "waiting for a complete cycle", throttle_duration_sec=5.0)
+            return None
+        return PressureTrace(th, p, source="bench topics")
 
     def _phase_warmup(self):
         self.initial = None

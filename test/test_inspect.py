@@ -19,6 +19,7 @@ import pytest
 from pistontribo_ros import layouts
 from pistontribo_ros.core.config import default_config_path, load_config
 from pistontribo_ros.tools import inspect as ins
+from _rostest import ros_env  # noqa: F401  (fixture: isolated ROS domain, localhost only)
 
 rosbags = pytest.importorskip("rosbags")
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -204,27 +205,37 @@ def _row(rows, side, contact):
 
 
 def test_table_values_equal_direct_computation(bag, inspected):
-    states, reacts, _info = read_direct(bag)
-    cfg = load_config(default_config_path())
-    v_d = math.pi / 4 * cfg.engine.cylinder_bore_m ** 2 * 2 * cfg.engine.crank_radius_m
-    rows = inspected["rows"]
     assert len(inspected["run"].states) == len(ANGLES_DEG)
+    check_rows_against_messages(bag, inspected["rows"], load_config(default_config_path()))
+
+
+def test_converged_reaction_is_the_highest_iteration(bag, inspected):
+    for side in SIDES:
+        recs = inspected["run"].reactions[side]
+        assert [r["step"] for r in recs] == list(range(len(ANGLES_DEG)))
+        assert all(r["iteration"] == 2 for r in recs)  # 3 iterations were recorded per step
+
+
+def check_rows_against_messages(bag, rows, cfg):
+    """Every table value recomputed here from the messages (AnyReader) and the config."""
+    states, reacts, _info = read_direct(bag)
+    v_d = math.pi / 4 * cfg.engine.cylinder_bore_m ** 2 * 2 * cfg.engine.crank_radius_m
     total_w = 0.0
     for side in SIDES:
         recs = [reacts[side][s] for s in sorted(reacts[side])]
-        assert all(r["iteration"] == 2 for r in recs)  # highest iteration taken as converged
         for c in layouts.CONTACTS:
             row = _row(rows, side, c)
             film = np.array([r[f"{c}_min_film_m"] for r in recs])
             i = int(np.argmin(film))
             assert row["min_film_m"] == pytest.approx(film[i], rel=1e-12)
-            assert math.degrees(row["crank_angle_at_min_film_rad"]) == pytest.approx(ANGLES_DEG[i])
+            assert row["crank_angle_at_min_film_rad"] == pytest.approx(recs[i]["crank_angle_rad"])
             assert row["peak_pressure_Pa"] == pytest.approx(max(r[f"{c}_peak_pressure_Pa"] for r in recs))
             lkey = "skirt_share_load_N" if c == "skirt" else f"{c}_load_N"
             loads = np.array([r[lkey] for r in recs])
             assert row["peak_load_N"] == pytest.approx(loads.max())
             # regime groups at the peak-load step, written out independently
             k = int(np.argmax(loads))
+            assert row["crank_angle_at_peak_load_rad"] == pytest.approx(recs[k]["crank_angle_rad"])
             u = abs(states[int(recs[k]["step"])]["x_dot_m_s"]) / 2
             if c == "skirt":
                 R = cfg.skirt.barrel_radius_m
@@ -235,6 +246,9 @@ def test_table_values_equal_direct_computation(bag, inspected):
             w = loads[k] / L
             eta, E = cfg.lubricant.viscosity_Pa_s, cfg.elastic.reduced_modulus_Pa
             alpha = cfg.lubricant.roelands_z * (math.log(eta) + 9.67) * 5.1e-9
+            if u < 0.01 or loads[k] <= 0:  # reversal or unloaded: not classified
+                assert row["regime_at_peak_load"] == ""
+                continue
             g_v = alpha * w ** 1.5 / (R * math.sqrt(eta * u))
             g_e = w / math.sqrt(E * eta * u * R)
             assert row["g_V_at_peak_load"] == pytest.approx(g_v, rel=1e-9)
@@ -250,6 +264,7 @@ def test_table_values_equal_direct_computation(bag, inspected):
         assert row["mean_friction_power_W"] == pytest.approx(work / (t[-1] - t[0]), rel=1e-12)
         assert row["fmep_Pa"] == pytest.approx(work / v_d, rel=1e-12)
     assert _row(rows, "both", "all")["fmep_Pa"] == pytest.approx(total_w / v_d, rel=1e-12)
+    return states, reacts
 
 
 def test_main_prints_table_and_exit_zero(bag, tmp_path, capsys):
@@ -528,3 +543,69 @@ def test_full_precision_fields_are_preferred(tmp_path):
     p, _h, _d = _fields("minor", 1, 0.0)
     np.testing.assert_array_equal(got, p[:, NY // 2])  # float64, not the 32FC1 image
     assert not np.array_equal(got, p[:, NY // 2].astype(np.float32).astype(float))
+
+
+# ----------------------------------------------------------------------------- bags the suite recorded
+# (nodes as processes over DDS + recorder_node, started by ``pistontribo run``)
+def _config_of_bag(bag, tmp_path):
+    _s, _r, info = read_direct(bag)
+    f = tmp_path / "params_from_bag.yaml"
+    f.write_text(info["params_file_text"])
+    return load_config(f)
+
+
+def _run_cli(tmp_path, env, *args, timeout):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "pistontribo_ros.cli", "run", "--output", str(out), "--no-warmup",
+                        "--quiet", "--domain-id", env["ROS_DOMAIN_ID"], *args],
+                       env=env, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out / "bag"
+
+
+def _check_recorded_bag(bag, tmp_path, n_steps):
+    res = ins.inspect_bag(bag, tmp_path / "inspect")
+    assert len(res["run"].states) == n_steps
+    assert res["run"].status.get("state") == "finished"
+    states, _reacts = check_rows_against_messages(bag, res["rows"], _config_of_bag(bag, tmp_path))
+    assert len(states) == n_steps
+    for name in EXPECTED_FILES:
+        assert (res["out"] / name).stat().st_size > 0, name
+    # the mcap library decodes every channel's schema as ros2msg
+    from mcap.reader import make_reader
+
+    (mc,) = Path(bag).glob("*.mcap")
+    with open(mc, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary.channels
+    for ch in summary.channels.values():
+        assert summary.schemas[ch.schema_id].encoding == "ros2msg", ch.topic
+    # cut in the middle, summary/footer gone, no metadata.yaml: still read as far as it goes
+    cut = _truncate(bag, tmp_path / "cut", 0.5, keep_metadata=False)
+    run = ins.read_run(cut)
+    assert 0 < len(run.states) <= n_steps
+    for st in run.states:
+        assert st == pytest.approx(states[int(st["step"])])
+
+
+@pytest.mark.ros
+def test_inspect_on_a_bag_recorded_by_the_nodes(ros_env, tmp_path):
+    """Real nodes, DDS and recorder; the films are test/ros_helpers/fake_cosim (fast)."""
+    import _rostest
+
+    env = _rostest.fake_env(ros_env)
+    bag = _run_cli(tmp_path, env, "--mesh", "40x8", "--start-deg", "-4", "--end-deg", "14", "--step-deg", "2",
+                   "--cosim-module", "fake_cosim", timeout=180)
+    _check_recorded_bag(bag, tmp_path, n_steps=10)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_inspect_on_a_short_coarse_real_run(ros_env, tmp_path):
+    """``pistontribo run`` with the real solver on a coarse mesh, TDC to past maximum combustion."""
+    bag = _run_cli(tmp_path, ros_env, "--mesh", "60x8", "--start-deg", "0", "--end-deg", "12", "--step-deg", "4",
+                   timeout=600)
+    _check_recorded_bag(bag, tmp_path, n_steps=4)

@@ -675,6 +675,13 @@ def _plt():
     return plt
 
 
+def _log_if_positive(ax):
+    """Log y axis when the plotted data has positive values (a film of 0 cannot be shown)."""
+    ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()]
+    if any(np.any(np.isfinite(y) & (y > 0)) for y in ys):
+        ax.set_yscale("log")
+
+
 def _legend(ax):
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
@@ -686,7 +693,7 @@ def plot_secondary_motion(cols, path):
     th = cols["crank_angle_deg"]
     a1.plot(th, cols["e_t_m"] * 1e6, label="e_t (top)")
     a1.plot(th, cols["e_b_m"] * 1e6, label="e_b (bottom)")
-    a1.set_ylabel("lateral eccentricity [um] (+ major thrust side)")
+    a1.set_ylabel("e [um] (+: major side)")
     a1.legend()
     a1.grid(True, alpha=0.3)
     a2.plot(th, cols["tilt_rad"] * 1e3, color="C2")
@@ -730,7 +737,7 @@ def plot_min_films(cols, sides, path):
         for i, c in enumerate(layouts.CONTACTS):
             y = cols[f"{s}_{c}_min_film_m"] * 1e6
             ax.plot(th, y, ls, color=f"C{i}", label=f"{s} {CONTACT_TITLES[c]}")
-    ax.set_yscale("log")
+    _log_if_positive(ax)
     ax.set_xlabel("crank angle [deg] (0 = firing TDC)")
     ax.set_ylabel("minimum film thickness [um]")
     ax.grid(True, which="both", alpha=0.3)
@@ -782,7 +789,7 @@ def plot_central_lines(lines, ylabel, scale, title, path, ranges=None, logy=Fals
         ax.text(0.5 * (lo + hi) * 1e3, 1.0, SHORT_TITLES.get(c, c), transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=7)
     if logy:
-        ax.set_yscale("log")
+        _log_if_positive(ax)
     ax.set_xlabel("axial position from skirt bottom [mm]")
     ax.set_ylabel(ylabel)
     ax.set_title(title, pad=14)

@@ -1,0 +1,198 @@
+"""Elastic deflection of a half-space under a field of uniform-pressure rectangular patches.
+
+Model (Boussinesq; Johnson, *Contact Mechanics*, 1985, sec. 3.9; the seed paper's eq. 18)::
+
+    w(x, y) = 2 / (pi E') * integral p(x1, y1) / sqrt((x - x1)^2 + (y - y1)^2) dx1 dy1
+
+with the reduced modulus ``2/E' = (1-nu1^2)/E1 + (1-nu2^2)/E2``
+(``config.ElasticParams.reduced_modulus_Pa``).  Pressure is taken uniform over the dx x dy
+patch centred on each node, so ``w_ij = sum_kl K[i-k, j-l] p_kl`` with the closed form of
+Love (1929) for the patch (the seed's D*, whose integrand exponent 3/2 is a misprint for 1/2)::
+
+    K(x, y) = 2/(pi E') * [F(x+a, y+b) - F(x+a, y-b) - F(x-a, y+b) + F(x-a, y-b)],
+    F(X, Y) = X asinh(Y/|X|) + Y asinh(X/|Y|),        a = dx/2, b = dy/2,
+
+(an antiderivative of 1/r; ``X ln(Y + r)`` of the textbook form differs from ``X asinh(Y/|X|)``
+by ``X ln|X|``, which cancels in the four-corner sum).  Positive w opens the gap (both bodies
+are pushed apart by positive pressure).
+
+:class:`ElasticInfluence` builds the kernel once for a grid and evaluates the deflection by a
+zero-padded *linear* (not circular) convolution with ``scipy.fft.rfft2`` (the kernel's FFT is
+kept; ``workers`` threads).  :func:`deflection_direct` is the O(N^2) direct summation used as
+reference in tests and in the naive bench solver.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.fft as sfft
+
+from .errors import SolverInputError
+
+__all__ = ["ElasticInfluence", "patch_kernel", "deflection_direct"]
+
+
+def _F(X, Y):
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    ax = np.abs(X)
+    ay = np.abs(Y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = np.where(ax > 0, X * np.arcsinh(Y / np.where(ax > 0, ax, 1.0)), 0.0)
+        t2 = np.where(ay > 0, Y * np.arcsinh(X / np.where(ay > 0, ay, 1.0)), 0.0)
+    return t1 + t2
+
+
+def patch_kernel(x_m, y_m, dx_m: float, dy_m: float, reduced_modulus_Pa: float):
+    """Deflection (m per Pa) at (x, y) relative to the centre of a uniformly loaded dx x dy patch."""
+    a = 0.5 * dx_m
+    b = 0.5 * dy_m
+    x = np.asarray(x_m, dtype=float)
+    y = np.asarray(y_m, dtype=float)
+    d = _F(x + a, y + b) - _F(x + a, y - b) - _F(x - a, y + b) + _F(x - a, y - b)
+    return 2.0 / (math.pi * reduced_modulus_Pa) * d
+
+
+def _check_positive(name, v):
+    if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(float(v)) and v > 0):
+        raise SolverInputError(f"{name}: must be a positive finite number, got {v!r}")
+
+
+class ElasticInfluence:
+    """Influence of node pressures on node deflections for an (nx, ny) grid (built once).
+
+    ``deflection(p_Pa, out=None)`` returns w (m) by FFT convolution.  ``kernel`` holds
+    K[m, n] for m in -(nx-1)..nx-1, n in -(ny-1)..ny-1 at index [m + nx - 1, n + ny - 1].
+    ``near_field(radius)`` returns K[m, 0] for |m| <= radius (the along-x local influence
+    used by the EIN Jacobian of the Reynolds solver).  ``zero()`` builds the rigid case.
+    """
+
+    def __init__(self, nx: int, ny: int, dx_m: float, dy_m: float, reduced_modulus_Pa: float,
+                 *, workers: int = 2, _rigid: bool = False):
+        for name, v in (("nx", nx), ("ny", ny)):
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise SolverInputError(f"{name}: must be a positive integer, got {v!r}")
+        _check_positive("dx_m", dx_m)
+        _check_positive("dy_m", dy_m)
+        self.rigid = bool(_rigid)
+        if not self.rigid:
+            _check_positive("reduced_modulus_Pa", reduced_modulus_Pa)
+        self.nx, self.ny = int(nx), int(ny)
+        self.dx_m, self.dy_m = float(dx_m), float(dy_m)
+        self.reduced_modulus_Pa = float(reduced_modulus_Pa) if not self.rigid else math.inf
+        self.workers = int(workers)
+        mx = np.arange(-(self.nx - 1), self.nx) * self.dx_m
+        my = np.arange(-(self.ny - 1), self.ny) * self.dy_m
+        if self.rigid:
+            self.kernel = np.zeros((2 * self.nx - 1, 2 * self.ny - 1))
+            self._kf = None
+            return
+        self.kernel = patch_kernel(mx[:, None], my[None, :], self.dx_m, self.dy_m, self.reduced_modulus_Pa)
+        self._sx = sfft.next_fast_len(2 * self.nx - 1, real=True)
+        self._sy = sfft.next_fast_len(2 * self.ny - 1, real=True)
+        kp = np.zeros((self._sx, self._sy))
+        K = self.kernel
+        nx_, ny_ = self.nx, self.ny
+        # wrap negative lags to the end of the padded array (linear convolution, no aliasing)
+        kp[:nx_, :ny_] = K[nx_ - 1:, ny_ - 1:]
+        if nx_ > 1:
+            kp[-(nx_ - 1):, :ny_] = K[:nx_ - 1, ny_ - 1:]
+        if ny_ > 1:
+            kp[:nx_, -(ny_ - 1):] = K[nx_ - 1:, :ny_ - 1]
+        if nx_ > 1 and ny_ > 1:
+            kp[-(nx_ - 1):, -(ny_ - 1):] = K[:nx_ - 1, :ny_ - 1]
+        self._kf = sfft.rfft2(kp, workers=self.workers)
+
+    @classmethod
+    def zero(cls, nx: int, ny: int, dx_m: float, dy_m: float) -> "ElasticInfluence":
+        """Rigid surfaces: zero influence (same code path in the solver)."""
+        return cls(nx, ny, dx_m, dy_m, 1.0, _rigid=True)
+
+    @classmethod
+    def from_params(cls, nx, ny, dx_m, dy_m, elastic_params, **kw) -> "ElasticInfluence":
+        if not elastic_params.enabled:
+            return cls.zero(nx, ny, dx_m, dy_m)
+        return cls(nx, ny, dx_m, dy_m, elastic_params.reduced_modulus_Pa, **kw)
+
+    @property
+    def shape(self):
+        return (self.nx, self.ny)
+
+    def near_field(self, radius: int):
+        """K[m, 0] for m = -radius..radius (m per Pa), clipped to the grid."""
+        r = max(0, min(int(radius), self.nx - 1))
+        c = self.nx - 1
+        return self.kernel[c - r:c + r + 1, self.ny - 1].copy()
+
+    def window_sum(self, mx: int, my: int) -> float:
+        """sum of K[m, n] over |m| <= mx, |n| <= my (m per Pa): the deflection at a node
+        under unit pressure on a (2mx+1) x (2my+1) node block centred on it."""
+        if self.rigid:
+            return 0.0
+        if getattr(self, "_csum", None) is None:
+            c = np.zeros((2 * self.nx, 2 * self.ny))
+            c[1:, 1:] = self.kernel.cumsum(0).cumsum(1)
+            self._csum = c
+        mx = max(0, min(int(mx), self.nx - 1))
+        my = max(0, min(int(my), self.ny - 1))
+        cx, cy = self.nx - 1, self.ny - 1
+        c = self._csum
+        i0, i1, j0, j1 = cx - mx, cx + mx + 1, cy - my, cy + my + 1
+        return float(c[i1, j1] - c[i0, j1] - c[i1, j0] + c[i0, j0])
+
+    def _check_p(self, p_Pa):
+        p = np.asarray(p_Pa)
+        if p.shape != (self.nx, self.ny):
+            raise SolverInputError(f"p_Pa: expected shape {(self.nx, self.ny)}, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise SolverInputError("p_Pa: contains NaN or inf")
+        return p
+
+    def deflection(self, p_Pa, out=None):
+        """Deflection w (m, + opens the gap) of the pressure field ``p_Pa`` (nx, ny)."""
+        p = self._check_p(p_Pa)
+        if out is None:
+            out = np.empty((self.nx, self.ny))
+        elif out.shape != (self.nx, self.ny):
+            raise SolverInputError(f"out: expected shape {(self.nx, self.ny)}, got {out.shape}")
+        return self._deflect(p, out)
+
+    def _deflect(self, p, out):
+        """Unchecked deflection (solver internal): ``p`` and ``out`` are (nx, ny) arrays."""
+        if self.rigid:
+            out[...] = 0.0
+            return out
+        # rows beyond nx of the padded pressure are zero: transform along y first on the nx
+        # rows only, then along x with zero padding; inverse likewise keeps only nx rows.
+        wk = self.workers
+        q = sfft.fft(sfft.rfft(p, n=self._sy, axis=1, workers=wk), n=self._sx, axis=0,
+                     overwrite_x=True, workers=wk)
+        q *= self._kf
+        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)[: self.nx]
+        w = sfft.irfft(q, n=self._sy, axis=1, workers=wk)
+        out[...] = w[: self.nx, : self.ny]
+        return out
+
+
+def deflection_direct(p_Pa, dx_m: float, dy_m: float, reduced_modulus_Pa: float):
+    """Direct O(N^2) summation of the patch kernel (reference for tests / naive bench)."""
+    p = np.asarray(p_Pa, dtype=float)
+    if p.ndim != 2:
+        raise SolverInputError(f"p_Pa: expected a 2-D array, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise SolverInputError("p_Pa: contains NaN or inf")
+    _check_positive("dx_m", dx_m)
+    _check_positive("dy_m", dy_m)
+    _check_positive("reduced_modulus_Pa", reduced_modulus_Pa)
+    nx, ny = p.shape
+    mx = np.arange(-(nx - 1), nx) * dx_m
+    my = np.arange(-(ny - 1), ny) * dy_m
+    K = patch_kernel(mx[:, None], my[None, :], dx_m, dy_m, reduced_modulus_Pa)
+    w = np.zeros((nx, ny))
+    for k in range(nx):
+        for l in range(ny):
+            if p[k, l] != 0.0:
+                w += p[k, l] * K[nx - 1 - k: 2 * nx - 1 - k, ny - 1 - l: 2 * ny - 1 - l]
+    return w

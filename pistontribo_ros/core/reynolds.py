@@ -1,0 +1,1059 @@
+"""Transient Reynolds solver (seed paper eq. 14) with Reynolds cavitation, elastic deflection,
+piezoviscous/compressible lubricant and floating (load-balanced) film regions.
+
+Public API
+----------
+``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
+dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
+ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None) -> ReynoldsResult``
+
+* ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
+  y = circumferential (index j, ``dy_m``).  The full film is
+  ``h = h_rigid + sum_k offset_k * mask_k + w(p)`` with the deflection ``w`` of ``elastic``.
+* ``u_m_s``: entraining (mean) velocity along +x, (u_liner + u_piston)/2 = x_dot/2; v = 0.
+* ``h_prev_m``, ``dt_s``: film of the previous time step (full film, incl. its deflection)
+  and the step; give both or neither (steady).  The squeeze term is
+  ``(rho h - rho_prev h_prev) / dt``; ``rho_prev`` (kg/m^3, array) defaults to the current
+  density, i.e. only the film change squeezes.
+* ``elastic``: an :class:`~pistontribo_ros.core.elastic.ElasticInfluence` for the same grid,
+  or ``None`` for rigid surfaces (handled as zero influence: same code path).
+* ``floating``: sequence of :class:`FloatingRegion` ``(mask, target_load_N,
+  offset_init_m=0.0)``.  Each region's film receives an extra uniform offset c_k (m, positive
+  opens the gap) solved together with the pressure so that ``sum_{mask} p dA = target_load_N``
+  (how a ring floats in its groove).  Masks must not overlap.
+* Boundary: ``p = ambient_Pa`` on all four edges; cavitation pressure ``cavitation_Pa``
+  (default ``ambient_Pa``).
+* Convergence: ``tol`` bounds (all three) the eq. 24 relative pressure change of the last
+  Newton step (max-norm, relative to max(p - p_cav)), the scaled complementarity residual and
+  the relative load error of every floating region.  ``max_iter`` caps the Newton iterations;
+  hitting it returns ``success=False`` with a message (never silently).
+
+Returns one frozen :class:`ReynoldsResult` (fields: success, message, nit, p_Pa, h_m,
+deflection_m, rho, eta, offsets_m, load_N, region_loads_N, residual, pressure_change,
+min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s).  ``shear_stress_liner(result,
+sliding_speed_m_s, dx_m)`` gives the liner shear stress field and ``friction_force_liner``
+its integral.
+
+Discretisation
+--------------
+Finite volumes on the nodes: face conductances ``rho h^3 / (12 eta)`` by the *harmonic* mean
+of the two node values (series conductance, exact for a step between the nodes), Poiseuille
+flux differences; the Couette term ``u d(rho h)/dx`` by the *second-order upwind* difference
+(3 g_i - 4 g_{i-1} + g_{i-2}) / (2 dx) (first-order at the first interior node), which is
+second-order accurate (slider test: observed order ~2) and, unlike the central difference,
+has no odd-even decoupling in the Couette-dominated EHL zone; squeeze by backward Euler.
+The residual is ``F = -d/dx(A dp/dx) - d/dy(A dp/dy) + u d(rho h)/dx + d(rho h)/dt``.
+
+Cavitation (Reynolds condition) is the complementarity problem
+``p - p_cav >= 0, F(p) >= 0, (p - p_cav) F(p) = 0``, solved by a semismooth (active-set)
+Newton method on ``min(p - p_cav, F/J_ii) = 0`` (Hintermueller, Ito & Kunisch 2002): nodes
+with ``p - p_cav < F/J_ii`` are set to p_cav, the Newton system is solved on the others.
+
+Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998, seed eq.
+23-24).  The Jacobian holds the frozen Poiseuille operator, the derivative of the Couette and
+squeeze terms with respect to density and - for elastic surfaces - the near-field influence of
+pressure on deflection within ``ein_radius`` nodes along the x-line; the far-field deflection
+(and the y-neighbour influence, weaker by the grid anisotropy) converges through the outer
+iteration, where w is re-evaluated by FFT.  The linear system is solved by a multigrid with
+semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
+operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
+with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
+the piston grid (dx << dy).  Floating offsets enter a bordered Newton system (Schur
+complement with one extra multigrid solve per region).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numba import njit, prange
+
+from .elastic import ElasticInfluence
+from .errors import SolverInputError
+from .lubricant import Lubricant
+
+_EIN_FAR = 0.5
+__all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
+           "friction_force_liner"]
+
+@njit(cache=True)
+def _band_lu(W, Lm, piv, n, b):
+    """In-place LU with partial pivoting of one banded line matrix.
+
+    W[i, k] holds A[i, i + k - b] for k = 0..3b (k > 2b is fill, zero on entry)."""
+    for c in range(n):
+        best = c
+        bv = abs(W[c, b])
+        rmax = min(c + b, n - 1)
+        for r in range(c + 1, rmax + 1):
+            v = abs(W[r, c - r + b])
+            if v > bv:
+                best = r
+                bv = v
+        piv[c] = best
+        cmax = min(c + 2 * b, n - 1)
+        if best != c:
+            for col in range(c, cmax + 1):
+                kc = col - c + b
+                kr = col - best + b
+                tmp = W[c, kc]
+                W[c, kc] = W[best, kr]
+                W[best, kr] = tmp
+        d = W[c, b]
+        if d == 0.0:
+            d = 1e-300
+            W[c, b] = d
+        for r in range(c + 1, rmax + 1):
+            l = W[r, c - r + b] / d
+            Lm[c, r - c - 1] = l
+            W[r, c - r + b] = 0.0
+            if l != 0.0:
+                for col in range(c + 1, cmax + 1):
+                    W[r, col - r + b] -= l * W[c, col - c + b]
+
+
+@njit(cache=True)
+def _band_solve(W, Lm, piv, n, b, x):
+    for c in range(n):
+        pc = piv[c]
+        if pc != c:
+            t = x[c]
+            x[c] = x[pc]
+            x[pc] = t
+        xc = x[c]
+        if xc != 0.0:
+            for r in range(c + 1, min(c + b, n - 1) + 1):
+                x[r] -= Lm[c, r - c - 1] * xc
+    for c in range(n - 1, -1, -1):
+        s = x[c]
+        for col in range(c + 1, min(c + 2 * b, n - 1) + 1):
+            s -= W[c, col - c + b] * x[col]
+        x[c] = s / W[c, b]
+
+
+@njit(cache=True, parallel=True)
+def _factor_lines(B0, b, W, Lm, piv):
+    ny, nx, nb = B0.shape
+    for j in prange(ny):
+        for i in range(nx):
+            for k in range(3 * b + 1):
+                W[j, i, k] = B0[j, i, k] if k < nb else 0.0
+            for k in range(b):
+                Lm[j, i, k] = 0.0
+        _band_lu(W[j], Lm[j], piv[j], nx, b)
+
+
+@njit(cache=True, parallel=True)
+def _zebra_sweep(W, Lm, piv, Bm, Bp, b, rhs, e, color):
+    """x-line Gauss-Seidel on the lines j = color, color + 2, ... (in parallel)."""
+    ny, nx = e.shape
+    nl = (ny - color + 1) // 2
+    for jj in prange(nl):
+        j = color + 2 * jj
+        x = np.empty(nx)
+        for i in range(nx):
+            s = rhs[j, i]
+            for k in range(2 * b + 1):
+                col = i + k - b
+                if col >= 0 and col < nx:
+                    if j > 0:
+                        s -= Bm[j, i, k] * e[j - 1, col]
+                    if j < ny - 1:
+                        s -= Bp[j, i, k] * e[j + 1, col]
+            x[i] = s
+        _band_solve(W[j], Lm[j], piv[j], nx, b, x)
+        for i in range(nx):
+            e[j, i] = x[i]
+
+
+@njit(cache=True, parallel=True)
+def _residual_op(B0, Bm, Bp, b, rhs, e, out):
+    """out = rhs - A e."""
+    ny, nx = e.shape
+    for j in prange(ny):
+        for i in range(nx):
+            s = rhs[j, i]
+            for k in range(2 * b + 1):
+                col = i + k - b
+                if col >= 0 and col < nx:
+                    s -= B0[j, i, k] * e[j, col]
+                    if j > 0:
+                        s -= Bm[j, i, k] * e[j - 1, col]
+                    if j < ny - 1:
+                        s -= Bp[j, i, k] * e[j + 1, col]
+            out[j, i] = s
+
+
+@njit(cache=True, parallel=True)
+def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
+    """Coarse operator R A P for linear interpolation in y (coarse line J = fine line 2J),
+    P weighted by the fine mask (fixed fine nodes receive no correction)."""
+    nyf, nx, nb = B0.shape
+    nyc = C0.shape[0]
+    for J in prange(nyc):
+        for i in range(nx):
+            for k in range(nb):
+                C0[J, i, k] = 0.0
+                Cm[J, i, k] = 0.0
+                Cp[J, i, k] = 0.0
+        for cj in range(-1, 2):
+            j = 2 * J + cj
+            if j < 0 or j >= nyf:
+                continue
+            wj = 1.0 if cj == 0 else 0.5
+            for dj in range(-1, 2):
+                jp = j + dj
+                if jp < 0 or jp >= nyf:
+                    continue
+                # coarse parents of jp
+                for q in range(2):
+                    if jp % 2 == 0:
+                        if q == 1:
+                            break
+                        Jp = jp // 2
+                        wjp = 1.0
+                    else:
+                        Jp = (jp - 1) // 2 + q
+                        wjp = 0.5
+                    if Jp < 0 or Jp >= nyc:
+                        continue
+                    dJ = Jp - J
+                    if dJ < -1 or dJ > 1:
+                        continue
+                    ww = wj * wjp
+                    for i in range(nx):
+                        mi = mask[j, i]
+                        if mi == 0.0:
+                            continue
+                        for k in range(nb):
+                            col = i + k - b
+                            if col < 0 or col >= nx:
+                                continue
+                            if dj == 0:
+                                a = B0[j, i, k]
+                            elif dj < 0:
+                                a = Bm[j, i, k]
+                            else:
+                                a = Bp[j, i, k]
+                            if a == 0.0:
+                                continue
+                            v = a * mi * mask[jp, col] * ww
+                            if dJ == 0:
+                                C0[J, i, k] += v
+                            elif dJ < 0:
+                                Cm[J, i, k] += v
+                            else:
+                                Cp[J, i, k] += v
+        for i in range(nx):
+            if C0[J, i, b] == 0.0:
+                for k in range(nb):
+                    C0[J, i, k] = 0.0
+                    Cm[J, i, k] = 0.0
+                    Cp[J, i, k] = 0.0
+                C0[J, i, b] = 1.0
+                maskc[J, i] = 0.0
+            else:
+                maskc[J, i] = 1.0
+
+
+@njit(cache=True, parallel=True)
+def _restrict(r, mask, rc):
+    nyf, nx = r.shape
+    nyc = rc.shape[0]
+    for J in prange(nyc):
+        for i in range(nx):
+            s = 0.0
+            for cj in range(-1, 2):
+                j = 2 * J + cj
+                if j >= 0 and j < nyf:
+                    w = 1.0 if cj == 0 else 0.5
+                    s += w * mask[j, i] * r[j, i]
+            rc[J, i] = s
+
+
+@njit(cache=True, parallel=True)
+def _prolong_add(ec, mask, e):
+    nyf, nx = e.shape
+    nyc = ec.shape[0]
+    for j in prange(nyf):
+        for i in range(nx):
+            if mask[j, i] == 0.0:
+                continue
+            if j % 2 == 0:
+                v = ec[j // 2, i]
+            else:
+                J = (j - 1) // 2
+                v = 0.5 * ec[J, i]
+                if J + 1 < nyc:
+                    v += 0.5 * ec[J + 1, i]
+            e[j, i] += v
+
+
+# ============================================================================ physics kernels
+# Internal arrays are (ny, nx): one contiguous row per x-line.
+
+@njit(cache=True, parallel=True)
+def _faces(rho, h, eta, Axf, Ayf):
+    """Harmonic-mean face conductances of A = rho h^3 / (12 eta)."""
+    ny, nx = rho.shape
+    for j in prange(ny):
+        for i in range(nx - 1):
+            a1 = rho[j, i] * h[j, i] ** 3 / (12.0 * eta[j, i])
+            a2 = rho[j, i + 1] * h[j, i + 1] ** 3 / (12.0 * eta[j, i + 1])
+            Axf[j, i] = 2.0 * a1 * a2 / (a1 + a2)
+        if j < ny - 1:
+            for i in range(nx):
+                a1 = rho[j, i] * h[j, i] ** 3 / (12.0 * eta[j, i])
+                a2 = rho[j + 1, i] * h[j + 1, i] ** 3 / (12.0 * eta[j + 1, i])
+                Ayf[j, i] = 2.0 * a1 * a2 / (a1 + a2)
+
+
+@njit(cache=True)
+def _couette_weights(i, nx, u, dx, ms, ws):
+    """Indices/weights of the upwind d/dx at node i; returns their count."""
+    if u >= 0.0:
+        if i >= 2:
+            ms[0] = i; ws[0] = 1.5 / dx
+            ms[1] = i - 1; ws[1] = -2.0 / dx
+            ms[2] = i - 2; ws[2] = 0.5 / dx
+            return 3
+        ms[0] = i; ws[0] = 1.0 / dx
+        ms[1] = i - 1; ws[1] = -1.0 / dx
+        return 2
+    if i <= nx - 3:
+        ms[0] = i; ws[0] = -1.5 / dx
+        ms[1] = i + 1; ws[1] = 2.0 / dx
+        ms[2] = i + 2; ws[2] = -0.5 / dx
+        return 3
+    ms[0] = i + 1; ws[0] = 1.0 / dx
+    ms[1] = i; ws[1] = -1.0 / dx
+    return 2
+
+
+@njit(cache=True, parallel=True)
+def _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F):
+    ny, nx = p.shape
+    idx2 = 1.0 / (dx * dx)
+    idy2 = 1.0 / (dy * dy)
+    for j in prange(ny):
+        ms = np.empty(3, dtype=np.int64)
+        ws = np.empty(3)
+        for i in range(nx):
+            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                F[j, i] = 0.0
+                continue
+            pc = p[j, i]
+            pois = (Axf[j, i] * (p[j, i + 1] - pc) - Axf[j, i - 1] * (pc - p[j, i - 1])) * idx2 \
+                + (Ayf[j, i] * (p[j + 1, i] - pc) - Ayf[j - 1, i] * (pc - p[j - 1, i])) * idy2
+            nm = _couette_weights(i, nx, u, dx, ms, ws)
+            c = 0.0
+            for q in range(nm):
+                c += ws[q] * g[j, ms[q]]
+            F[j, i] = -pois + u * c + dtinv * (g[j, i] - gp[j, i])
+
+
+@njit(cache=True, parallel=True)
+def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp, diag):
+    """Unmasked EIN Jacobian rows of the interior nodes (identity rows on the edges)."""
+    ny, nx = rho.shape
+    idx2 = 1.0 / (dx * dx)
+    idy2 = 1.0 / (dy * dy)
+    nb = 2 * b + 1
+    for j in prange(ny):
+        ms = np.empty(3, dtype=np.int64)
+        ws = np.empty(3)
+        for i in range(nx):
+            for k in range(nb):
+                B0[j, i, k] = 0.0
+                Bm[j, i, k] = 0.0
+                Bp[j, i, k] = 0.0
+            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                B0[j, i, b] = 1.0
+                diag[j, i] = 1.0
+                continue
+            B0[j, i, b] += (Axf[j, i] + Axf[j, i - 1]) * idx2 + (Ayf[j, i] + Ayf[j - 1, i]) * idy2
+            B0[j, i, b + 1] -= Axf[j, i] * idx2
+            B0[j, i, b - 1] -= Axf[j, i - 1] * idx2
+            Bp[j, i, b] -= Ayf[j, i] * idy2
+            Bm[j, i, b] -= Ayf[j - 1, i] * idy2
+            nm = _couette_weights(i, nx, u, dx, ms, ws)
+            for q in range(nm):
+                m = ms[q]
+                coef = u * ws[q]
+                off = m - i
+                if off >= -b and off <= b:
+                    B0[j, i, off + b] += coef * drho[j, m] * h[j, m]
+                for s in range(-r, r + 1):
+                    n = m + s
+                    off = n - i
+                    if n >= 0 and n < nx and off >= -b and off <= b:
+                        B0[j, i, off + b] += coef * rho[j, m] * K[s + r]
+            if dtinv != 0.0:
+                B0[j, i, b] += dtinv * drho[j, i] * hs[j, i]
+                for s in range(-r, r + 1):
+                    n = i + s
+                    if n >= 0 and n < nx and s >= -b and s <= b:
+                        B0[j, i, s + b] += dtinv * rho[j, i] * K[s + r]
+            diag[j, i] = B0[j, i, b]
+
+
+@njit(cache=True, parallel=True)
+def _apply_mask(fixed, b, B0, Bm, Bp, mask):
+    ny, nx, nb = B0.shape
+    for j in prange(ny):
+        for i in range(nx):
+            if fixed[j, i]:
+                mask[j, i] = 0.0
+                for k in range(nb):
+                    B0[j, i, k] = 0.0
+                    Bm[j, i, k] = 0.0
+                    Bp[j, i, k] = 0.0
+                B0[j, i, b] = 1.0
+                continue
+            mask[j, i] = 1.0
+            for k in range(nb):
+                col = i + k - b
+                if col < 0 or col >= nx:
+                    B0[j, i, k] = 0.0
+                    Bm[j, i, k] = 0.0
+                    Bp[j, i, k] = 0.0
+                    continue
+                if fixed[j, col]:
+                    B0[j, i, k] = 0.0
+                if j == 0 or fixed[j - 1, col]:
+                    Bm[j, i, k] = 0.0
+                if j == ny - 1 or fixed[j + 1, col]:
+                    Bp[j, i, k] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def _source(p, g, gp, u, dx, dtinv, S):
+    """Couette + squeeze part of the residual (no Poiseuille)."""
+    ny, nx = p.shape
+    for j in prange(ny):
+        ms = np.empty(3, dtype=np.int64)
+        ws = np.empty(3)
+        for i in range(nx):
+            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                S[j, i] = 0.0
+                continue
+            nm = _couette_weights(i, nx, u, dx, ms, ws)
+            c = 0.0
+            for q in range(nm):
+                c += ws[q] * g[j, ms[q]]
+            S[j, i] = u * c + dtinv * (g[j, i] - gp[j, i])
+
+
+@njit(cache=True, parallel=True)
+def _front_extend(p, pc, F, S, Axf, dx, out):
+    """Mark cavitated nodes within the predicted distance of a Reynolds boundary."""
+    ny, nx = p.shape
+    for j in prange(ny):
+        for i in range(nx):
+            out[j, i] = False
+        if j == 0 or j == ny - 1:
+            continue
+        for i in range(1, nx - 1):
+            if p[j, i] <= pc:
+                continue
+            for sgn in (-1, 1):
+                nb = i + sgn
+                if nb <= 0 or nb >= nx - 1 or p[j, nb] > pc or S[j, nb] <= 0.0 or F[j, nb] >= 0.0:
+                    continue
+                A = Axf[j, i] if sgn > 0 else Axf[j, i - 1]
+                a = S[j, nb] / (2.0 * A)
+                m = int(math.floor(math.sqrt((p[j, i] - pc) / a) / dx))
+                m = min(m, nx)
+                k = nb
+                for _ in range(m):
+                    if k <= 0 or k >= nx - 1:
+                        break
+                    out[j, k] = True
+                    k += sgn
+
+
+@njit(cache=True, parallel=True)
+def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
+    """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only."""
+    ny, nx = dh.shape
+    for j in prange(ny):
+        ms = np.empty(3, dtype=np.int64)
+        ws = np.empty(3)
+        for i in range(nx):
+            if mask[j, i] == 0.0:
+                out[j, i] = 0.0
+                continue
+            nm = _couette_weights(i, nx, u, dx, ms, ws)
+            c = 0.0
+            for q in range(nm):
+                c += ws[q] * rho[j, ms[q]] * dh[j, ms[q]]
+            out[j, i] = u * c + dtinv * rho[j, i] * dh[j, i]
+
+
+@njit(cache=True, parallel=True)
+def _line_conv(v, K, r, out):
+    ny, nx = v.shape
+    for j in prange(ny):
+        for i in range(nx):
+            s = 0.0
+            for q in range(-r, r + 1):
+                n = i + q
+                if n >= 0 and n < nx:
+                    s += K[q + r] * v[j, n]
+            out[j, i] = s
+
+
+# ============================================================================ multigrid
+
+class _Level:
+    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny")
+
+    def __init__(self, ny, nx, b):
+        nb = 2 * b + 1
+        self.ny = ny
+        self.B0 = np.zeros((ny, nx, nb))
+        self.Bm = np.zeros((ny, nx, nb))
+        self.Bp = np.zeros((ny, nx, nb))
+        self.mask = np.zeros((ny, nx))
+        self.W = np.zeros((ny, nx, 3 * b + 1))
+        self.Lm = np.zeros((ny, nx, max(b, 1)))
+        self.piv = np.zeros((ny, nx), dtype=np.int64)
+        self.rhs = np.zeros((ny, nx))
+        self.e = np.zeros((ny, nx))
+        self.res = np.zeros((ny, nx))
+
+
+class _Multigrid:
+    """y-semicoarsening Galerkin multigrid with zebra x-line Gauss-Seidel (private)."""
+
+    def __init__(self, ny, nx, b, min_lines=3):
+        self.b = b
+        self.levels = [_Level(ny, nx, b)]
+        n = ny
+        while n > min_lines:
+            n = (n - 1) // 2 + 1
+            self.levels.append(_Level(n, nx, b))
+
+    @property
+    def fine(self):
+        return self.levels[0]
+
+    def setup(self):
+        """Factor the fine level (B0, Bm, Bp, mask already filled) and build the coarse ones."""
+        b = self.b
+        L0 = self.levels[0]
+        _factor_lines(L0.B0, b, L0.W, L0.Lm, L0.piv)
+        for lf, lc in zip(self.levels[:-1], self.levels[1:]):
+            _galerkin(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
+            _factor_lines(lc.B0, b, lc.W, lc.Lm, lc.piv)
+
+    def _smooth(self, L, rhs, e, order=(0, 1)):
+        for c in order:
+            _zebra_sweep(L.W, L.Lm, L.piv, L.Bm, L.Bp, self.b, rhs, e, c)
+
+    def vcycle(self, l, rhs, e):
+        L = self.levels[l]
+        if l == len(self.levels) - 1:
+            for _ in range(2 if L.ny <= 3 else 6):
+                self._smooth(L, rhs, e)
+            return
+        self._smooth(L, rhs, e, (0, 1))
+        _residual_op(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+        Lc = self.levels[l + 1]
+        _restrict(L.res, L.mask, Lc.rhs)
+        Lc.e[...] = 0.0
+        self.vcycle(l + 1, Lc.rhs, Lc.e)
+        _prolong_add(Lc.e, L.mask, e)
+        self._smooth(L, rhs, e, (1, 0))
+
+    def solve(self, rhs, e, rtol, max_cycles):
+        """Cycles until ||rhs - A e||_inf <= rtol ||rhs||_inf; returns (cycles, ratio)."""
+        L = self.levels[0]
+        e[...] = 0.0
+        r0 = float(np.max(np.abs(rhs)))
+        if r0 == 0.0:
+            return 0, 0.0
+        ratio = 1.0
+        for c in range(1, max_cycles + 1):
+            self.vcycle(0, rhs, e)
+            _residual_op(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+            ratio = float(np.max(np.abs(L.res))) / r0
+            if ratio <= rtol:
+                return c, ratio
+        return max_cycles, ratio
+
+
+def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit):
+    """Right-preconditioned GMRES for the full-influence Newton system.
+
+    Operator: J v = J_EIN v + dF/dh . (w(v) - K_EIN * v): the banded EIN Jacobian plus the
+    far-field deflection through the FFT.  Preconditioner: one multigrid V-cycle of J_EIN."""
+    ny, nx = b.shape
+    L0 = mg.fine
+    tmp = np.zeros((ny, nx))
+    wv = np.zeros((nx, ny))
+    near = np.zeros((ny, nx))
+    dh = np.zeros((ny, nx))
+    Jv = np.zeros((ny, nx))
+
+    def apply_J(v):
+        _residual_op(L0.B0, L0.Bm, L0.Bp, mg.b, np.zeros((ny, nx)), v, Jv)
+        out = -Jv
+        elastic._deflect(v.T, wv)
+        _line_conv(v, K, r, near)
+        np.subtract(wv.T, near, out=dh)
+        _apply_dh(dh, rho, u, dx, dtinv, mask, tmp)
+        return out + tmp
+
+    def precond(v):
+        z = np.zeros((ny, nx))
+        mg.vcycle(0, v, z)
+        return z
+
+    x[...] = 0.0
+    bn = float(np.linalg.norm(b))
+    if bn == 0.0:
+        return 0
+    V = [b / bn]
+    Z = []
+    H = np.zeros((maxit + 1, maxit))
+    g = np.zeros(maxit + 1)
+    g[0] = bn
+    cs = np.zeros(maxit)
+    sn = np.zeros(maxit)
+    k_used = 0
+    for k in range(maxit):
+        z = precond(V[k])
+        Z.append(z)
+        w = apply_J(z)
+        for i in range(k + 1):
+            H[i, k] = float(np.vdot(V[i], w))
+            w = w - H[i, k] * V[i]
+        H[k + 1, k] = float(np.linalg.norm(w))
+        for i in range(k):
+            t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
+            H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
+            H[i, k] = t
+        den = math.hypot(H[k, k], H[k + 1, k])
+        if den == 0.0:
+            k_used = k
+            break
+        cs[k] = H[k, k] / den
+        sn[k] = H[k + 1, k] / den
+        H[k, k] = den
+        H[k + 1, k] = 0.0
+        g[k + 1] = -sn[k] * g[k]
+        g[k] = cs[k] * g[k]
+        k_used = k + 1
+        if abs(g[k + 1]) <= rtol * bn or H[k + 1 - 1, k] == 0.0:
+            break
+        nv = float(np.linalg.norm(w))
+        if nv == 0.0:
+            break
+        V.append(w / nv)
+    if k_used == 0:
+        return 0
+    y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
+    for i in range(k_used):
+        x += y[i] * Z[i]
+    return k_used
+
+
+# ============================================================================ public records
+
+@dataclass(frozen=True)
+class FloatingRegion:
+    """A film region whose uniform offset (m, + opens the gap) balances a target load.
+
+    ``mask``: (nx, ny) bool, True where the region's film (e.g. a ring face) is;
+    ``target_load_N``: required ``sum_{mask} p dA`` (N); ``offset_init_m``: start value.
+    """
+
+    mask: np.ndarray
+    target_load_N: float
+    offset_init_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class ReynoldsResult:
+    """Outcome of :func:`solve_reynolds` (modelled on ``scipy.optimize.OptimizeResult``).
+
+    Arrays are (nx, ny), SI units.  ``load_N`` is the trapezoidal integral of p over the
+    whole domain (eq. 21), ``region_loads_N`` the same over each floating mask;
+    ``residual`` is the scaled complementarity residual max|min(p - p_cav, F/J_ii)| /
+    max(p - p_cav) and ``pressure_change`` the eq. 24 max-norm relative change of the last
+    iteration.
+    """
+
+    success: bool
+    message: str
+    nit: int
+    p_Pa: np.ndarray
+    h_m: np.ndarray
+    deflection_m: np.ndarray
+    rho: np.ndarray
+    eta: np.ndarray
+    offsets_m: tuple
+    load_N: float
+    region_loads_N: tuple
+    residual: float
+    pressure_change: float
+    min_film_m: float
+    cavitated_fraction: float
+    dx_m: float
+    dy_m: float
+    u_m_s: float
+    history: tuple = field(default=(), repr=False)
+
+    def __repr__(self):  # compact, arrays summarised
+        return (f"ReynoldsResult(success={self.success}, message={self.message!r}, nit={self.nit}, "
+                f"load_N={self.load_N:.6g}, p_max={float(self.p_Pa.max()):.6g}, "
+                f"min_film_m={self.min_film_m:.6g}, offsets_m={self.offsets_m}, "
+                f"residual={self.residual:.3g}, pressure_change={self.pressure_change:.3g})")
+
+
+# ============================================================================ validation
+
+def _finite_scalar(name, v, *, positive=False, nonneg=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+        raise SolverInputError(f"{name}: must be a real number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise SolverInputError(f"{name}: must be finite, got {v!r}")
+    if positive and v <= 0:
+        raise SolverInputError(f"{name}: must be positive, got {v!r}")
+    if nonneg and v < 0:
+        raise SolverInputError(f"{name}: must not be negative, got {v!r}")
+    return v
+
+
+def _field(name, a, shape=None):
+    if a is None:
+        raise SolverInputError(f"{name}: required")
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 2:
+        raise SolverInputError(f"{name}: must be a 2-D (nx, ny) array, got shape {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise SolverInputError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise SolverInputError(f"{name}: contains NaN or inf")
+    return arr
+
+
+def _trap_weights(nx, ny, dx, dy):
+    wx = np.full(nx, dx)
+    wx[0] = wx[-1] = 0.5 * dx
+    wy = np.full(ny, dy)
+    wy[0] = wy[-1] = 0.5 * dy
+    return np.ascontiguousarray(np.outer(wy, wx))  # (ny, nx)
+
+
+# ============================================================================ solver
+
+def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
+                   dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
+                   tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
+                   mg_cycles=None, ein_far=None) -> ReynoldsResult:
+    """Solve the Reynolds equation with cavitation; see the module docstring for the API."""
+    h_r = _field("h_rigid_m", h_rigid_m)
+    nx, ny = h_r.shape
+    if nx < 3 or ny < 3:
+        raise SolverInputError(f"h_rigid_m: needs at least 3 x 3 nodes (edges are p = ambient), got {h_r.shape}")
+    dx = _finite_scalar("dx_m", dx_m, positive=True)
+    dy = _finite_scalar("dy_m", dy_m, positive=True)
+    u = _finite_scalar("u_m_s", u_m_s)
+    if not isinstance(lubricant, Lubricant):
+        raise SolverInputError(f"lubricant: must be a Lubricant, got {type(lubricant).__name__}")
+    if (h_prev_m is None) != (dt_s is None):
+        raise SolverInputError("h_prev_m: h_prev_m and dt_s must be given together (or neither, steady)")
+    dtinv = 0.0
+    if dt_s is not None:
+        dtinv = 1.0 / _finite_scalar("dt_s", dt_s, positive=True)
+        h_prev = _field("h_prev_m", h_prev_m, h_r.shape)
+        if np.any(h_prev <= 0):
+            raise SolverInputError("h_prev_m: previous film must be positive")
+    if rho_prev is not None:
+        if dt_s is None:
+            raise SolverInputError("rho_prev: only meaningful with h_prev_m and dt_s")
+        rho_prev = _field("rho_prev", rho_prev, h_r.shape)
+        if np.any(rho_prev <= 0):
+            raise SolverInputError("rho_prev: density must be positive")
+    if elastic is None:
+        elastic = ElasticInfluence.zero(nx, ny, dx, dy)
+    elif not isinstance(elastic, ElasticInfluence):
+        raise SolverInputError(f"elastic: must be an ElasticInfluence or None, got {type(elastic).__name__}")
+    elif elastic.shape != (nx, ny) or not (math.isclose(elastic.dx_m, dx, rel_tol=1e-9)
+                                          and math.isclose(elastic.dy_m, dy, rel_tol=1e-9)):
+        raise SolverInputError(f"elastic: built for grid {elastic.shape} dx={elastic.dx_m:g} dy={elastic.dy_m:g}, "
+                               f"film is {(nx, ny)} dx={dx:g} dy={dy:g}")
+    tol = _finite_scalar("tol", tol, positive=True)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise SolverInputError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
+    if isinstance(ein_radius, bool) or not isinstance(ein_radius, (int, np.integer)) or ein_radius < 0:
+        raise SolverInputError(f"ein_radius: must be an integer >= 0, got {ein_radius!r}")
+    amb = _finite_scalar("ambient_Pa", ambient_Pa)
+    pcav = amb if cavitation_Pa is None else _finite_scalar("cavitation_Pa", cavitation_Pa)
+    if pcav > amb:
+        raise SolverInputError("cavitation_Pa: must not exceed ambient_Pa")
+    regions = list(floating)
+    masks = []
+    taken = np.zeros((nx, ny), dtype=bool)
+    for k, reg in enumerate(regions):
+        if not isinstance(reg, FloatingRegion):
+            raise SolverInputError(f"floating[{k}]: must be a FloatingRegion")
+        m = np.asarray(reg.mask)
+        if m.shape != (nx, ny) or m.dtype != bool:
+            raise SolverInputError(f"floating[{k}].mask: must be a bool array of shape {(nx, ny)}")
+        if not m[1:-1, 1:-1].any():
+            raise SolverInputError(f"floating[{k}].mask: covers no interior node")
+        if np.any(taken & m):
+            raise SolverInputError(f"floating[{k}].mask: overlaps another region")
+        taken |= m
+        _finite_scalar(f"floating[{k}].target_load_N", reg.target_load_N)
+        _finite_scalar(f"floating[{k}].offset_init_m", reg.offset_init_m)
+        masks.append(np.ascontiguousarray(m.T).astype(float))
+    if p_init_Pa is not None:
+        p0 = _field("p_init_Pa", p_init_Pa, h_r.shape)
+    else:
+        p0 = np.full((nx, ny), amb)
+
+    # ------------------------------------------------------------------ set-up (ny, nx)
+    rigid = elastic.rigid
+    r = 0 if rigid else min(int(ein_radius), nx - 1)
+    K_near = elastic.near_field(r) if not rigid else np.zeros(2 * r + 1)
+    K = K_near
+    # band half-width of the line Jacobian: Couette stencil (2 upwind nodes) + EIN radius
+    b = (r + 2) if (lubricant.compressible or not rigid) else 1
+    linear = rigid and lubricant.is_constant and not regions
+    hr = np.ascontiguousarray(h_r.T)
+    p = np.ascontiguousarray(p0.T).copy()
+    p[1:-1, 1:-1] = np.maximum(p[1:-1, 1:-1], pcav)
+    p[0, :] = p[-1, :] = amb
+    p[:, 0] = p[:, -1] = amb
+    offsets = np.array([float(reg.offset_init_m) for reg in regions])
+    targets = np.array([float(reg.target_load_N) for reg in regions])
+    area = _trap_weights(nx, ny, dx, dy)
+    interior = np.zeros((ny, nx), dtype=bool)
+    interior[1:-1, 1:-1] = True
+    boundary = ~interior
+    gp_fixed = None
+    if dtinv:
+        hp_t = np.ascontiguousarray(h_prev.T)
+        gp_fixed = None if rho_prev is None else np.ascontiguousarray((rho_prev * h_prev).T)
+    mg = _Multigrid(ny, nx, b)
+    L0 = mg.fine
+    w_t = np.zeros((ny, nx))
+    w_buf = np.zeros((nx, ny))
+    Axf = np.zeros((ny, nx - 1))
+    Ayf = np.zeros((ny - 1, nx))
+    F = np.zeros((ny, nx))
+    Fpert = np.zeros((ny, nx))
+    diag = np.ones((ny, nx))
+    rhs = np.zeros((ny, nx))
+    e = np.zeros((ny, nx))
+    zero_gp = np.zeros((ny, nx))
+    ein_far = float(_EIN_FAR if ein_far is None else ein_far)
+    if mg_cycles is None:
+        mg_cycles = 8 if linear else 2
+    mg_rtol = 1e-4 if linear else 0.05
+    gm_rtol, gm_maxit = 1e-3, 20
+    h_floor = 1e-12
+    history = []
+    pchange = math.inf
+    success = False
+    message = ""
+    omega = 1.0
+    prev_merit = math.inf
+    fixed_prev = None
+    S = np.zeros((ny, nx))
+    spec_buf = np.zeros((ny, nx), dtype=bool)
+    nit = 0
+    for it in range(max_iter + 1):
+        # ----- state at the current iterate
+        if not rigid:
+            elastic._deflect(p.T, w_buf)
+            w_t[...] = w_buf.T
+        h = hr + w_t
+        for k in range(len(regions)):
+            h = h + offsets[k] * masks[k]
+        hmin_raw = float(h.min())
+        h = np.maximum(h, h_floor)
+        rho = lubricant.density(p)
+        eta = lubricant.viscosity(p)
+        drho = lubricant.ddensity_dp(p)
+        g = rho * h
+        if dtinv:
+            gp = gp_fixed if gp_fixed is not None else rho * hp_t
+            hs = h if gp_fixed is not None else h - hp_t
+        else:
+            gp = zero_gp
+            hs = zero_gp
+        _faces(rho, h, eta, Axf, Ayf)
+        _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F)
+        if not np.all(np.isfinite(F)):
+            message = f"diverged at iteration {it}: non-finite Reynolds residual"
+            break
+        if not rigid:
+            # Effective influence: near field along the line exactly; the rest of the
+            # deflection that a smooth pressure change over the pressurised zone produces
+            # (window of the pressurised extent) lumped on the diagonal with weight ein_far.
+            pz = p > pcav
+            ext_x = int(pz.sum(axis=1).max()) // 2
+            ext_y = int(pz.sum(axis=0).max()) // 2
+            K = K_near.copy()
+            K[r] += ein_far * (elastic.window_sum(ext_x, ext_y) - float(K_near.sum()))
+        _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        pscale = max(float(p.max()) - pcav, 1.0)
+        phi = np.minimum(p - pcav, F / diag)
+        phi[boundary] = 0.0
+        res_norm = float(np.abs(phi).max()) / pscale
+        loads = np.array([float(np.sum(p * area * m)) for m in masks])
+        load_err = float(np.max(np.abs(loads - targets) / np.maximum(np.abs(targets), 1e-3))) if regions else 0.0
+        history.append((res_norm, pchange, load_err))
+        if it > 0 and res_norm <= tol and pchange <= tol and load_err <= tol and hmin_raw > 0:
+            success = True
+            message = "converged"
+            break
+        if it == max_iter:
+            message = (f"iteration cap reached: max_iter={max_iter} Newton iterations without convergence "
+                       f"(residual {res_norm:.3g}, pressure change {pchange:.3g}, load error {load_err:.3g}, tol {tol:g})")
+            break
+        nit += 1
+        # ----- active set of the semismooth Newton step
+        fixed = boundary | ((p - pcav) < F / diag)
+        # Growth of the pressurised set: the pointwise active-set rule frees only the node
+        # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
+        # diverging gap may have to advance many nodes.  Near such a boundary
+        # p ~ a (x_b - x)^2 with a = S / (2 A) (S: Couette + squeeze source at the first
+        # cavitated node, A: face conductance), so the last pressurised node predicts the
+        # distance to the boundary, sqrt((p_e - p_cav) / a); the nodes up to there are freed
+        # and the Newton step re-activates those that come out below p_cav.  Only where the
+        # pointwise rule itself asks for growth (F < 0 at the first cavitated node), so a
+        # state that satisfies the complementarity conditions is never disturbed.
+        _source(p, g, gp, u, dx, dtinv, S)
+        _front_extend(p, pcav, F, S, Axf, dx, spec_buf)
+        fixed = fixed & ~(spec_buf & interior)
+        dpA = np.where(fixed & interior, pcav - p, 0.0)
+        if np.any(dpA):
+            _residual_op(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
+        else:
+            np.negative(F, out=rhs)
+        rhs[fixed] = 0.0
+        reuse = linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)
+        if not reuse:
+            _apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+            mg.setup()
+        fixed_prev = fixed
+        if rigid:
+            def lin_solve(bvec, xvec):
+                mg.solve(bvec, xvec, mg_rtol, mg_cycles)
+        else:
+            def lin_solve(bvec, xvec, _K=K):
+                _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol, gm_maxit)
+        lin_solve(rhs, e)
+        dp = e + dpA
+        # ----- floating offsets: bordered system by Schur complement
+        if regions:
+            nreg = len(regions)
+            Z = []
+            for k in range(nreg):
+                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
+                delta = 1e-4 * max(hk, 1e-9)
+                hpert = h + delta * masks[k]
+                gk = rho * hpert
+                Axp = np.empty_like(Axf)
+                Ayp = np.empty_like(Ayf)
+                _faces(rho, hpert, eta, Axp, Ayp)
+                _residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
+                sk = (Fpert - F) / delta
+                sk[fixed] = 0.0
+                zk = np.zeros((ny, nx))
+                lin_solve(sk, zk)
+                Z.append(zk)
+            M = np.empty((nreg, nreg))
+            gvec = np.empty(nreg)
+            for k in range(nreg):
+                ak = area * masks[k]
+                for m_ in range(nreg):
+                    M[k, m_] = -float(np.sum(ak * Z[m_]))
+                gvec[k] = targets[k] - loads[k] - float(np.sum(ak * dp))
+            try:
+                dc = np.linalg.solve(M, gvec)
+            except np.linalg.LinAlgError:
+                dc = np.full(nreg, np.nan)
+            for k in range(nreg):
+                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
+                if not math.isfinite(dc[k]):
+                    # degenerate sensitivity (e.g. no pressure yet): hydrodynamic scaling
+                    # load ~ h^-2 towards the target
+                    ratio = max(loads[k], 1e-30) / max(targets[k], 1e-30)
+                    dc[k] = hk * (min(max(math.sqrt(ratio), 0.5), 2.0) - 1.0)
+                # a step never closes a region's gap by more than half nor opens it more
+                # than twice
+                dc[k] = min(max(dc[k], -0.5 * hk), hk)
+                dp = dp - dc[k] * Z[k]
+        else:
+            dc = np.zeros(0)
+        # ----- damping (elastic far field converges through this outer iteration)
+        merit = res_norm + load_err
+        if not linear:
+            if merit > prev_merit * 1.5:
+                omega = max(0.2, 0.5 * omega)
+            elif merit < prev_merit:
+                omega = min(1.0, 1.25 * omega)
+        prev_merit = merit
+        p_new = p + omega * dp
+        np.maximum(p_new, pcav, out=p_new)
+        p_new[boundary] = amb
+        pchange = float(np.abs(p_new - p).max()) / max(float(p_new.max()) - pcav, 1.0)
+        p = p_new
+        offsets = offsets + omega * dc
+
+    # ------------------------------------------------------------------ result
+    hmin_raw_final = hmin_raw
+    if success and hmin_raw_final <= 0:
+        success = False
+        message = "film thickness not positive"
+    load = float(np.sum(p * area))
+    cav = float(np.mean((p[1:-1, 1:-1] - pcav) <= 0.0))
+    return ReynoldsResult(
+        success=bool(success), message=message, nit=int(nit),
+        p_Pa=np.ascontiguousarray(p.T), h_m=np.ascontiguousarray(h.T),
+        deflection_m=np.ascontiguousarray(w_t.T), rho=np.ascontiguousarray(rho.T),
+        eta=np.ascontiguousarray(eta.T), offsets_m=tuple(float(c) for c in offsets),
+        load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
+        pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
+        dx_m=dx, dy_m=dy, u_m_s=u, history=tuple(history),
+    )
+
+
+def _check_result(result):
+    if not isinstance(result, ReynoldsResult):
+        raise SolverInputError(f"result: must be a ReynoldsResult, got {type(result).__name__}")
+
+
+def shear_stress_liner(result, sliding_speed_m_s, dx_m):
+    """Viscous shear stress (Pa) exerted by the film on the liner, along +x, (nx, ny).
+
+    With the liner at rest and the piston sliding at ``sliding_speed_m_s`` (+x), the velocity
+    profile across the film (z = 0 on the liner) is u(z) = U z/h + (dp/dx)(z^2 - z h)/(2 eta),
+    so ``tau_liner = eta du/dz|_0 = eta U / h - (h/2) dp/dx`` (Couette + Poiseuille).  The
+    shear on the piston surface, along +x, is ``-(eta U / h + (h/2) dp/dx)``.  Cavitated
+    zones are treated as full film (an upper bound of the Couette shear there).
+    """
+    _check_result(result)
+    U = _finite_scalar("sliding_speed_m_s", sliding_speed_m_s)
+    dx = _finite_scalar("dx_m", dx_m, positive=True)
+    dpdx = np.gradient(result.p_Pa, dx, axis=0)
+    return result.eta * U / result.h_m - 0.5 * result.h_m * dpdx
+
+
+def friction_force_liner(result, sliding_speed_m_s, dx_m, dy_m):
+    """Integral (N, along +x) of :func:`shear_stress_liner` over the domain (trapezoid)."""
+    tau = shear_stress_liner(result, sliding_speed_m_s, dx_m)
+    dy = _finite_scalar("dy_m", dy_m, positive=True)
+    nx, ny = tau.shape
+    return float(np.sum(tau * _trap_weights(nx, ny, dx_m, dy).T))

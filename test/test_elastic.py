@@ -1,0 +1,80 @@
+"""Elastic influence: closed forms of uniform pressure on rectangles (Love / Johnson, the seed's
+eq. 18) and the FFT linear convolution against direct summation."""
+import math
+
+import numpy as np
+import pytest
+
+from pistontribo_ros.core import reference_solutions as ref
+from pistontribo_ros.core.elastic import ElasticInfluence, deflection_direct, patch_kernel
+from pistontribo_ros.core.errors import SolverInputError
+
+E = 8.08e10
+
+
+@pytest.mark.parametrize("shape", [(7, 5), (16, 9), (33, 4), (1, 6), (12, 1)])
+def test_fft_equals_direct_summation(shape):
+    rng = np.random.default_rng(1)
+    nx, ny = shape
+    dx, dy = 18e-6, 0.83e-3
+    p = rng.random(shape) * 1e7
+    el = ElasticInfluence(nx, ny, dx, dy, E)
+    w_fft = el.deflection(p)
+    w_dir = deflection_direct(p, dx, dy, E)
+    # both use the same kernel; only FFT round-off (~1e-15 relative) separates them
+    assert np.max(np.abs(w_fft - w_dir)) <= 1e-10 * np.max(np.abs(w_dir))
+
+
+def test_uniform_rectangle_centre_deflection_closed_form():
+    # a block of 2m+1 x 2n+1 patches is exactly a 2a x 2b rectangle: superposition is exact
+    m, n, dx, dy = 6, 4, 1e-4, 3e-4
+    nx, ny = 2 * m + 1 + 6, 2 * n + 1 + 6
+    p = np.zeros((nx, ny))
+    p[3:3 + 2 * m + 1, 3:3 + 2 * n + 1] = 2e6
+    w = ElasticInfluence(nx, ny, dx, dy, E).deflection(p)
+    a, b = (2 * m + 1) * dx / 2, (2 * n + 1) * dy / 2
+    wc = ref.rectangle_centre_deflection(2e6, a, b, E)
+    assert w[3 + m, 3 + n] == pytest.approx(wc, rel=1e-12)
+
+
+def test_patch_corner_and_seed_dstar():
+    dx, dy = 2e-4, 5e-4
+    # corner of one dx x dy patch
+    k = patch_kernel(dx / 2, dy / 2, dx, dy, E)
+    assert k == pytest.approx(ref.rectangle_corner_deflection(1.0, dx, dy, E), rel=1e-13)
+    # the seed's D* (a: y half-width, b: x half-width) off the edge lines
+    for x, y in [(0.3e-4, 0.7e-4), (7e-4, -9e-4), (3e-3, 1e-3)]:
+        ds = ref.seed_dstar(x, y, dy / 2, dx / 2)
+        assert patch_kernel(x, y, dx, dy, E) == pytest.approx(2 / (math.pi * E) * ds, rel=1e-10)
+
+
+def test_far_field_is_point_load():
+    dx, dy = 1e-4, 1e-4
+    r = 0.05
+    k = patch_kernel(r, 0.0, dx, dy, E)
+    # Boussinesq: w = 2 P / (pi E' r) with P = dx dy; patch size correction O((dx/r)^2)
+    assert k == pytest.approx(2 * dx * dy / (math.pi * E * r), rel=1e-5)
+
+
+def test_near_field_and_rigid():
+    el = ElasticInfluence(20, 5, 1e-5, 1e-4, E)
+    nf = el.near_field(2)
+    assert nf.shape == (5,) and nf[2] == nf.max() and nf[1] == pytest.approx(nf[3])
+    z = ElasticInfluence.zero(20, 5, 1e-5, 1e-4)
+    assert np.all(z.deflection(np.ones((20, 5))) == 0.0)
+
+
+def test_bad_input_names_argument():
+    el = ElasticInfluence(6, 4, 1e-5, 1e-4, E)
+    with pytest.raises(SolverInputError, match="p_Pa"):
+        el.deflection(np.ones((4, 6)))
+    bad = np.ones((6, 4))
+    bad[2, 2] = np.nan
+    with pytest.raises(SolverInputError, match="p_Pa"):
+        el.deflection(bad)
+    with pytest.raises(SolverInputError, match="dx_m"):
+        ElasticInfluence(6, 4, -1e-5, 1e-4, E)
+    with pytest.raises(SolverInputError, match="reduced_modulus_Pa"):
+        ElasticInfluence(6, 4, 1e-5, 1e-4, 0.0)
+    with pytest.raises(SolverInputError, match="nx"):
+        ElasticInfluence(0, 4, 1e-5, 1e-4, E)

@@ -1,0 +1,232 @@
+"""Reynolds solver against closed forms (tolerances tied to their error source)."""
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from pistontribo_ros.core import reference_solutions as ref
+from pistontribo_ros.core.elastic import ElasticInfluence
+from pistontribo_ros.core.errors import SolverInputError
+from pistontribo_ros.core.lubricant import Lubricant
+from pistontribo_ros.core.reynolds import (FloatingRegion, ReynoldsResult, friction_force_liner,
+                                           shear_stress_liner, solve_reynolds)
+
+ISO = Lubricant(viscosity_Pa_s=0.01, density_kg_m3=850.0, piezoviscous=False, compressible=False)
+
+
+def long_bearing(h_x):
+    """A 1-D film on a 2-D grid: one interior line (ny = 3, edges at ambient) whose width dy
+    is 1000 x the length, so side leakage through the y faces is (L/dy)^2 ~ 1e-6 relative
+    (the long-bearing limit of the closed forms)."""
+    return np.repeat(np.asarray(h_x)[:, None], 3, axis=1)
+
+
+# ----------------------------------------------------------------------------- slider
+L, HO, K, U = 0.01, 10e-6, 2.0, 1.0
+
+
+def slider(nx):
+    x = np.linspace(0.0, L, nx)
+    dx = x[1] - x[0]
+    dy = 1e3 * L
+    res = solve_reynolds(long_bearing(HO * (K - (K - 1) * x / L)), dx, dy, U / 2, ISO, tol=1e-9)
+    assert res.success, res.message
+    p = res.p_Pa[:, 1]
+    w = res.load_N / dy
+    w_trap = np.trapezoid(p, x)
+    xcp = np.trapezoid(p * x, x) / w_trap
+    return res, w, xcp
+
+
+def test_slider_load_and_centre_of_pressure():
+    res, w, xcp = slider(401)
+    w_ref = ref.slider_load_per_width(ISO.viscosity_Pa_s, U, L, HO, K)
+    xcp_ref = ref.slider_centre_of_pressure(ISO.viscosity_Pa_s, U, L, HO, K)
+    # O(dx^2) discretisation error, ~6e-6 at 401 nodes (see the convergence test)
+    assert w == pytest.approx(w_ref, rel=1e-4)
+    assert xcp == pytest.approx(xcp_ref, abs=1e-4 * L)
+    # no cavitation in a converging wedge
+    assert res.cavitated_fraction == 0.0
+
+
+def test_slider_second_order_convergence():
+    w_ref = ref.slider_load_per_width(ISO.viscosity_Pa_s, U, L, HO, K)
+    errs = [abs(slider(n)[1] / w_ref - 1) for n in (51, 101, 201, 401)]
+    orders = [math.log2(errs[k] / errs[k + 1]) for k in range(3)]
+    assert all(1.8 <= o <= 2.2 for o in orders), orders
+
+
+# ----------------------------------------------------------------------------- squeeze film
+
+def test_long_plate_squeeze_film():
+    nx, Lp, h, V, dt = 201, 0.02, 20e-6, 1e-3, 1e-4
+    x = np.linspace(0, Lp, nx)
+    dx, dy = x[1] - x[0], 1e3 * Lp
+    hh = long_bearing(np.full(nx, h))
+    res = solve_reynolds(hh, dx, dy, 0.0, ISO, h_prev_m=hh + V * dt, dt_s=dt, tol=1e-9)
+    assert res.success, res.message
+    p_ref = ref.squeeze_plate_pressure(x, ISO.viscosity_Pa_s, Lp, h, V)
+    # the 3-point operator is exact for the quadratic profile: only round-off and the
+    # (L/dy)^2 side leakage remain
+    assert np.max(np.abs(res.p_Pa[:, 1] - p_ref)) <= 1e-5 * p_ref.max()
+    w_ref = ref.squeeze_plate_load_per_width(ISO.viscosity_Pa_s, Lp, h, V)
+    # trapezoidal load of a parabola: relative error (dx/L)^2 / ... < 1e-4 at 201 nodes
+    assert res.load_N / dy == pytest.approx(w_ref, rel=1e-4)
+
+
+# ----------------------------------------------------------------------------- cavitation
+
+def test_reynolds_cavitation_boundary_of_parabolic_gap():
+    h0, R = 10e-6, 0.01
+    xa, xb = -1e-3, 1e-3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rb = ref.ReynoldsBoundary1D(lambda s: h0 + s * s / (2 * R), xa, 0.0, xb, ISO.viscosity_Pa_s, 1.0)
+        w_ref = rb.load_per_width()
+    nx = 801
+    x = np.linspace(xa, xb, nx)
+    dx, dy = x[1] - x[0], 1.0
+    res = solve_reynolds(long_bearing(h0 + x ** 2 / (2 * R)), dx, dy, 1.0, ISO)
+    assert res.success, res.message
+    p = res.p_Pa[:, 1]
+    ipk = int(np.argmax(p))
+    last = ipk + int(np.argmax(p[ipk:] <= 0.0)) - 1
+    # free boundary located to within the node spacing (first-order in dx)
+    assert abs(x[last] - rb.x_cav) <= 2 * dx
+    assert np.all(p[last + 1:] == 0.0) and np.all(p >= 0.0)
+    # load: O(dx) boundary error damped by p ~ (x_c - x)^2 near it; measured 3e-5
+    assert res.load_N / dy == pytest.approx(w_ref, rel=1e-3)
+    # complementarity: where p = 0 the Reynolds residual is >= 0 (no clamp after the fact)
+    assert res.residual <= 1e-5
+
+
+# ----------------------------------------------------------------------------- EHL
+
+@pytest.fixture(scope="module")
+def ehl_line_contact():
+    Ep, R, wl, eta0, um = 2.308e11, 0.01, 1e5, 0.04, 1.0
+    lub = Lubricant(eta0, 850.0, 0.6, piezoviscous=True, compressible=True)
+    b = ref.hertz_line_half_width(wl, R, Ep)
+    pH = ref.hertz_line_max_pressure(wl, R, Ep)
+    nx = 400
+    x = np.linspace(-4 * b, 1.5 * b, nx)
+    dx, dy = x[1] - x[0], 100 * b  # strip 100 b wide: plane-strain kernel up to a constant
+    hr = long_bearing(x ** 2 / (2 * R))
+    el = ElasticInfluence(nx, 3, dx, dy, Ep)
+    ph = np.zeros((nx, 3))
+    ph[:, 1] = pH * np.sqrt(np.clip(1 - (x / b) ** 2, 0, None))
+    h_ph = ref.pan_hamrock_min_film(wl, R, Ep, eta0, um, lub.roelands_alpha_1_Pa)
+    c0 = h_ph - np.min((hr + el.deflection(ph))[:, 1])
+    mask = np.zeros((nx, 3), bool)
+    mask[1:-1, 1] = True
+    res = solve_reynolds(hr, dx, dy, um, lub, elastic=el, p_init_Pa=ph,
+                         floating=[FloatingRegion(mask, wl * dy, c0)], max_iter=200)
+    return dict(res=res, lub=lub, Ep=Ep, R=R, wl=wl, eta0=eta0, um=um, pH=pH, dy=dy, b=b)
+
+
+def test_ehl_line_contact_min_film_matches_formulae(ehl_line_contact):
+    d = ehl_line_contact
+    res = d["res"]
+    assert res.success, res.message
+    args = (d["wl"], d["R"], d["Ep"], d["eta0"], d["um"], d["lub"].roelands_alpha_1_Pa)
+    hmin = float(res.h_m[1:-1, 1].min())
+    # curve fits of numerical solutions, quoted to ~+-10 %; 15 % allowed (issue)
+    assert hmin == pytest.approx(ref.pan_hamrock_min_film(*args), rel=0.15)
+    assert hmin == pytest.approx(ref.dowson_higginson_min_film(*args), rel=0.15)
+    # Hertzian pressure level (the EHL spike adds a few per cent)
+    assert float(res.p_Pa.max()) == pytest.approx(d["pH"], rel=0.15)
+
+
+def test_floating_region_reaches_target_load(ehl_line_contact):
+    d = ehl_line_contact
+    res = d["res"]
+    assert res.region_loads_N[0] == pytest.approx(d["wl"] * d["dy"], rel=1e-5)
+    assert res.load_N == pytest.approx(d["wl"] * d["dy"], rel=1e-5)
+
+
+def test_floating_region_rigid_consistent_with_fixed_offset():
+    nx = 201
+    x = np.linspace(-1e-3, 1e-3, nx)
+    dx, dy = x[1] - x[0], 1.0
+    h = long_bearing(5e-6 + x ** 2 / (2 * 0.01))
+    mask = np.zeros(h.shape, bool)
+    mask[1:-1, 1] = True
+    target = 5e3  # N over the 1 m wide strip
+    res = solve_reynolds(h, dx, dy, 1.0, ISO, floating=[FloatingRegion(mask, target, 0.0)])
+    assert res.success, res.message
+    assert res.region_loads_N[0] == pytest.approx(target, rel=1e-5)
+    again = solve_reynolds(h + res.offsets_m[0] * mask, dx, dy, 1.0, ISO, tol=1e-9)
+    assert again.load_N == pytest.approx(target, rel=1e-4)
+
+
+# ----------------------------------------------------------------------------- API behaviour
+
+def small_case():
+    nx, ny = 60, 12
+    x = np.linspace(0, 0.01, nx)[:, None]
+    y = np.linspace(0, 0.02, ny)[None, :]
+    h = 8e-6 + (x - 0.006) ** 2 / (2 * 0.05) + 0 * y
+    return h, x[1, 0] - x[0, 0], y[0, 1] - y[0, 0]
+
+
+def test_non_convergence_is_reported():
+    h, dx, dy = small_case()
+    res = solve_reynolds(h, dx, dy, 1.0, ISO, max_iter=1)
+    assert isinstance(res, ReynoldsResult) and not isinstance(res, tuple)
+    assert res.success is False
+    assert "max_iter" in res.message and res.nit == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.success = True
+
+
+def test_warm_start_and_rigid_is_zero_influence():
+    h, dx, dy = small_case()
+    cold = solve_reynolds(h, dx, dy, 1.0, ISO)
+    assert cold.success and cold.load_N > 0
+    warm = solve_reynolds(h, dx, dy, 1.0, ISO, p_init_Pa=cold.p_Pa)
+    assert warm.success and warm.nit <= 2
+    z = solve_reynolds(h, dx, dy, 1.0, ISO, elastic=ElasticInfluence.zero(*h.shape, dx, dy))
+    assert np.array_equal(z.p_Pa, cold.p_Pa)
+    assert np.all(cold.deflection_m == 0.0)
+
+
+def test_shear_stress_couette_and_poiseuille_signs():
+    h, dx, dy = small_case()
+    res = solve_reynolds(h, dx, dy, 0.5, ISO)
+    tau = shear_stress_liner(res, 1.0, dx)
+    dpdx = np.gradient(res.p_Pa, dx, axis=0)
+    assert np.allclose(tau, ISO.viscosity_Pa_s * 1.0 / res.h_m - 0.5 * res.h_m * dpdx)
+    # pure Couette where p = 0
+    flat = res.p_Pa == 0
+    assert np.allclose(tau[flat & (dpdx == 0)], (ISO.viscosity_Pa_s / res.h_m)[flat & (dpdx == 0)])
+    f = friction_force_liner(res, 1.0, dx, dy)
+    assert f > 0  # the moving piston drags the liner along +x
+
+
+def test_bad_input_errors_name_the_argument():
+    h, dx, dy = small_case()
+    bad = h.copy()
+    bad[3, 3] = np.nan
+    cases = [
+        (dict(h_rigid_m=bad), "h_rigid_m"),
+        (dict(dx_m=-1.0), "dx_m"),
+        (dict(dy_m=0.0), "dy_m"),
+        (dict(u_m_s=float("inf")), "u_m_s"),
+        (dict(lubricant="oil"), "lubricant"),
+        (dict(h_prev_m=h), "h_prev_m"),
+        (dict(h_prev_m=h[:-1], dt_s=1e-3), "h_prev_m"),
+        (dict(h_prev_m=h, dt_s=-1.0), "dt_s"),
+        (dict(p_init_Pa=np.zeros((3, 3))), "p_init_Pa"),
+        (dict(max_iter=0), "max_iter"),
+        (dict(ein_radius=-1), "ein_radius"),
+        (dict(elastic=ElasticInfluence(10, 10, dx, dy, 1e11)), "elastic"),
+        (dict(floating=[FloatingRegion(np.ones((3, 3), bool), 1.0)]), r"floating\[0\].mask"),
+    ]
+    base = dict(h_rigid_m=h, dx_m=dx, dy_m=dy, u_m_s=1.0, lubricant=ISO)
+    for kw, name in cases:
+        args = {**base, **kw}
+        pos = [args.pop(k) for k in ("h_rigid_m", "dx_m", "dy_m", "u_m_s", "lubricant")]
+        with pytest.raises(SolverInputError, match=name):
+            solve_reynolds(*pos, **args)

@@ -281,6 +281,8 @@ class DynamicsNode(Node):
         self.trials = 0
         self.min_film = math.inf
         self.max_wall = {s: 0.0 for s in SIDES}
+        self.step_walls = []  # wall time of each converged step (s)
+        self._t_step = time.perf_counter()
         self.pub_status.publish(M.string_msg({"state": "started", "steps": self.stepper.nsteps}))
         self._publish_converged(self.stepper.converged_record())
         self._next("exchange")
@@ -352,6 +354,9 @@ class DynamicsNode(Node):
         films = [r["min_film_m"] for r in sides if math.isfinite(r["min_film_m"])]
         self.min_film = min([self.min_film, *films])
         rec = self.stepper.converged_record()
+        now = time.perf_counter()
+        self.step_walls.append(now - self._t_step)
+        self._t_step = now
         self._publish_converged(rec)
         if status == "failed":
             self._finish(False, f"step {rec['step']} did not converge (eq. 22) in {rec['iteration']} iterations")
@@ -399,7 +404,8 @@ class DynamicsNode(Node):
         summary = {"state": "finished" if ok else "failed", "reason": text, "steps": steps,
                    "trials": getattr(self, "trials", 0), "wall_time_s": wall,
                    "s_per_step": wall / steps if steps else None,
-                   "min_film_m": self.min_film if getattr(self, "min_film", math.inf) < math.inf else None}
+                   "min_film_m": self.min_film if getattr(self, "min_film", math.inf) < math.inf else None,
+                   "step_wall_s": [round(x, 6) for x in getattr(self, "step_walls", [])]}
         self.summary.update(summary)
         self.pub_status.publish(M.string_msg(summary))
         if ok:

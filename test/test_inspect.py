@@ -288,6 +288,7 @@ EXPECTED_FILES = [
     "pressure_surface_major_max_combustion.png", "central_pressure_tdc.png", "central_film_tdc.png",
     "central_pressure_max_combustion.png", "central_film_max_combustion.png", "central_pressure_tdc.csv",
     "central_film_tdc.csv", "central_pressure_max_combustion.csv", "central_film_max_combustion.csv",
+    "field_checks.csv",
 ]
 
 
@@ -335,6 +336,27 @@ def test_field_steps_and_central_lines(bag, inspected):
     got = np.array([float(r["major_pressure_Pa"]) for r in rows])
     np.testing.assert_allclose(got, p[:, NY // 2].astype(np.float32), rtol=1e-6)
     assert float(rows[-1]["axial_position_m"]) == pytest.approx(0.033)
+
+
+def test_field_checks_equal_direct_computation(inspected):
+    cfg = load_config(default_config_path())
+    checks = inspected["field_checks"]
+    assert len(checks) == 2 * 2 * 3  # sides x (TDC, max combustion) x contacts
+    x = np.linspace(0.0, 0.033, NX)
+    ranges = {"skirt": (0.0, 0.022), "oil_ring": (0.0247, 0.0263), "compression_ring": (0.029, 0.030)}
+    for r in checks:
+        step = int(np.argmin(np.abs(ANGLES_DEG - r["crank_angle_deg"])))
+        p, h, d = (a.astype(np.float32).astype(float) for a in _fields(r["side"], step, 0.0))
+        lo, hi = ranges[r["contact"]]
+        rows = (x >= lo - 1e-12) & (x <= hi + 1e-12)
+        assert r["h_min_m"] == pytest.approx(h[rows].min(), rel=1e-12)
+        assert r["deflection_max_m"] == pytest.approx(np.abs(d[rows]).max(), rel=1e-12)
+        assert r["deflection_over_film"] == pytest.approx(np.abs(d[rows]).max() / h[rows].min(), rel=1e-12)
+        pm = p[rows].max()
+        eta = cfg.lubricant.viscosity_Pa_s
+        ratio = math.exp((math.log(eta) + 9.67) * (-1 + (1 + 5.1e-9 * pm) ** cfg.lubricant.roelands_z))
+        assert r["p_max_Pa"] == pytest.approx(pm, rel=1e-12)
+        assert r["viscosity_ratio"] == pytest.approx(ratio, rel=1e-12)
 
 
 def _truncate(src: Path, dst: Path, frac: float, keep_metadata: bool) -> Path:
@@ -572,7 +594,10 @@ def _check_recorded_bag(bag, tmp_path, n_steps):
     assert res["run"].status.get("state") == "finished"
     states, _reacts = check_rows_against_messages(bag, res["rows"], _config_of_bag(bag, tmp_path))
     assert len(states) == n_steps
+    has_ranges = all(ins.contact_ranges(g) for g in res["run"].grids.values())  # fake films: none
     for name in EXPECTED_FILES:
+        if name == "field_checks.csv" and not has_ranges:
+            continue
         assert (res["out"] / name).stat().st_size > 0, name
     # the mcap library decodes every channel's schema as ros2msg
     from mcap.reader import make_reader

@@ -299,6 +299,40 @@ def roelands_alpha(eta0_Pa_s: float, z: float) -> float:
     return z * (math.log(eta0_Pa_s) + ROELANDS_LN_ETA_INF) * ROELANDS_P0_INV_Pa
 
 
+def roelands_viscosity_ratio(p_Pa: float, eta0_Pa_s: float, z: float) -> float:
+    """eta(p)/eta0 of the Roelands law the solver uses (seed eq. 19 with Z; p < 0 taken as 0)."""
+    p = max(float(p_Pa), 0.0)
+    return math.exp((math.log(eta0_Pa_s) + ROELANDS_LN_ETA_INF) * (-1.0 + (1.0 + ROELANDS_P0_INV_Pa * p) ** z))
+
+
+def field_checks(p, h, d, x_m, ranges: dict, cfg: Config) -> list:
+    """A posteriori regime indicators of one side's fields at one step, per contact.
+
+    Rows of the contact's axial range ``[lo, hi]`` (``contacts_axial_range_m`` of the grid):
+    h_min (m), max |deflection| (m), their ratio (elastic deformation against the film),
+    p_max (Pa) and eta(p_max)/eta0 (Roelands: how much the peak pressure thickens the oil).
+    """
+    out = []
+    for c in layouts.CONTACTS:
+        if c not in ranges:
+            continue
+        lo, hi = ranges[c]
+        rows = (x_m >= lo - 1e-12) & (x_m <= hi + 1e-12)
+        if not rows.any():
+            continue
+        r = {"contact": c}
+        r["h_min_m"] = float(np.nanmin(h[rows])) if h is not None else float("nan")
+        r["deflection_max_m"] = float(np.nanmax(np.abs(d[rows]))) if d is not None else float("nan")
+        r["deflection_over_film"] = (r["deflection_max_m"] / r["h_min_m"]
+                                     if h is not None and d is not None and r["h_min_m"] > 0 else float("nan"))
+        r["p_max_Pa"] = float(np.nanmax(p[rows])) if p is not None else float("nan")
+        r["viscosity_ratio"] = (roelands_viscosity_ratio(r["p_max_Pa"], cfg.lubricant.viscosity_Pa_s,
+                                                         cfg.lubricant.roelands_z)
+                                if p is not None else float("nan"))
+        out.append(r)
+    return out
+
+
 def displacement_volume_m3(cfg: Config) -> float:
     """V_d = pi/4 * bore^2 * stroke, stroke = 2 * crank radius (one cylinder)."""
     return math.pi / 4.0 * cfg.engine.cylinder_bore_m ** 2 * 2.0 * cfg.engine.crank_radius_m
@@ -800,9 +834,12 @@ def plot_central_lines(lines, ylabel, scale, title, path, ranges=None, logy=Fals
     plt.close(fig)
 
 
-def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
-    """Pressure maps / surface and central pressure and film lines at TDC and max combustion."""
-    written = []
+def write_field_outputs(run: Run, out: Path, log=lambda _text: None):
+    """Pressure maps / surface, central pressure and film lines at TDC and max combustion.
+
+    Returns (files written, field-check rows: ``field_checks`` per side and step).
+    """
+    written, checks = [], []
     picks = pick_field_steps(run)
     times = {k: s["time_s"] for k, s in picks.items()}
     t_all = np.array([s["time_s"] for s in run.states])
@@ -811,7 +848,7 @@ def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
     ranges = {}
     origin = run.run_info.get("sim_time_origin_s", SIM_TIME_ORIGIN_S)
     origin = float(origin) if isinstance(origin, (int, float)) else SIM_TIME_ORIGIN_S
-    all_fields = read_fields(run.path, SIDES, ("pressure", "film"), times.values(), tol, origin)
+    all_fields = read_fields(run.path, SIDES, ("pressure", "film", "deflection"), times.values(), tol, origin)
     for side in SIDES:
         fields = all_fields[side]
         grid = run.grids.get(side, {})
@@ -824,10 +861,15 @@ def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
             if p is None and h is None:
                 continue
             p, h = _orient(p, grid), _orient(h, grid)
+            d = _orient(fields["deflection"].get(t), grid)
             ref = p if p is not None else h
             nx, ny = ref.shape
             x, y = grid_axes(grid, nx, ny)
             jc = ny // 2
+            if d is not None and d.shape != ref.shape:
+                d = None
+            for r in field_checks(p, h, d, x, ranges, run.config):
+                checks.append({"side": side, "at": key, "crank_angle_deg": deg, **r})
             if p is not None:
                 f = out / f"pressure_map_{side}_{key}.png"
                 plot_pressure_map(p, x, y, f"Pressure, {side} thrust side, {what} ({deg:.1f} deg)", f)
@@ -858,7 +900,17 @@ def write_field_outputs(run: Run, out: Path, log=lambda _text: None) -> list:
             written.append(out / f"central_film_{key}.csv")
         if not d["pressure"] and not d["film"]:
             log(f"note: no pressure/film image recorded at {what} ({deg:.1f} deg); field plots skipped")
-    return written
+    if checks:
+        f = out / "field_checks.csv"
+        names = ["side", "at", "crank_angle_deg", "contact", "h_min_m", "deflection_max_m",
+                 "deflection_over_film", "p_max_Pa", "viscosity_ratio"]
+        with open(f, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(names)
+            for r in checks:
+                w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in names])
+        written.append(f)
+    return written, checks
 
 
 def _write_lines_csv(path, lines, unit_name):
@@ -903,8 +955,23 @@ def inspect_bag(bag_path, out_dir=None, log=None) -> dict:
                      ("min_film.png", lambda p: plot_min_films(cols, run.sides, p))):
         fn(out / name)
         files.append(out / name)
-    files += write_field_outputs(run, out, log=note)
-    return {"run": run, "rows": rows, "files": files, "out": out, "notes": notes}
+    more, checks = write_field_outputs(run, out, log=note)
+    files += more
+    return {"run": run, "rows": rows, "files": files, "out": out, "notes": notes, "field_checks": checks}
+
+
+def field_check_lines(checks) -> list:
+    """A posteriori indicators at TDC and maximum combustion, one line per side and contact."""
+    lines = ["fields at TDC / maximum combustion (a posteriori: deflection against film, "
+             "oil thickening at the peak pressure)",
+             f"{'side':<6} {'at':<15} {'deg':>6} {'contact':<17} {'h_min [um]':>10} {'defl max [um]':>13} "
+             f"{'defl/h_min':>10} {'p_max [MPa]':>11} {'eta/eta0':>9}"]
+    for r in checks:
+        lines.append(f"{r['side']:<6} {r['at']:<15} {r['crank_angle_deg']:>6.1f} "
+                     f"{CONTACT_TITLES.get(r['contact'], r['contact']):<17} {_fmt(r['h_min_m'], 1e6, 3):>10} "
+                     f"{_fmt(r['deflection_max_m'], 1e6, 3):>13} {_fmt(r['deflection_over_film'], 1, 3):>10} "
+                     f"{_fmt(r['p_max_Pa'], 1e-6, 3):>11} {_fmt(r['viscosity_ratio'], 1, 3):>9}")
+    return lines
 
 
 def header_lines(run: Run) -> list:
@@ -958,6 +1025,10 @@ def main(argv=None) -> int:
     for line in table_lines(res["rows"]):
         print(line)
     print()
+    if res["field_checks"]:
+        for line in field_check_lines(res["field_checks"]):
+            print(line)
+        print()
     for line in res["notes"]:
         print(line)
     print("regimes: IR iso-viscous rigid, VR piezo-viscous rigid, IE iso-viscous elastic, "

@@ -634,3 +634,13 @@ def test_inspect_on_a_short_coarse_real_run(ros_env, tmp_path):
     bag = _run_cli(tmp_path, ros_env, "--mesh", "60x8", "--start-deg", "0", "--end-deg", "12", "--step-deg", "4",
                    timeout=600)
     _check_recorded_bag(bag, tmp_path, n_steps=4)
+
+
+def test_bag_without_params_says_defaults_are_used(tmp_path, capsys):
+    bag = make_bag(tmp_path / "noinfo", angles_deg=np.array([0.0, 2.0]), with_run_info=False)
+    assert ins.main([str(bag), "--out", str(tmp_path / "o")]) == 0
+    assert "package defaults used for V_d and regimes" in capsys.readouterr().out
+    info = {"params_file_text": "/**:\n  ros__parameters:\n    engine:\n      crank_radius_mm: 22.0\n"}
+    errors = []
+    assert ins.config_from_run_info(info, errors) is None
+    assert "crank_radius_mm" in errors[0]

@@ -2,8 +2,9 @@
 
 Reads any bag the recorder wrote (rosbag2 directory with metadata.yaml + .mcap, a bare .mcap
 file, or a directory whose recorder was killed: no metadata.yaml, .mcap without summary and
-footer) through ``tools.bagio`` (mcap + rosbags' Jazzy typestore; no ROS install).  Everything inside is SI; degrees, um, MPa, kPa
-appear only in the printed table and on plot axes.
+footer) through ``tools.bagio`` (mcap + rosbags' Jazzy typestore; no ROS install).
+Everything inside is SI; degrees, um, MPa, kPa appear only in the printed table and on plot
+axes.
 
 The reading and the arithmetic are generators / pure functions (``read_run``, ``summarize``,
 ``timeseries_columns``, ``regime_groups`` ...); ``main(argv)`` is the only place with I/O
@@ -27,7 +28,6 @@ import argparse
 import csv
 import json
 import math
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -125,8 +125,11 @@ def stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def config_from_run_info(info: dict):
-    """Config of the params-file text inside run_info (None when absent or unreadable)."""
+def config_from_run_info(info: dict, errors: list | None = None):
+    """Config of the params-file text inside run_info (None when absent or unreadable).
+
+    ``errors`` (a list, optional) receives why a params text present in run_info was rejected.
+    """
     cands = []
     for key in ("params_file_text", "params_text", "params_file", "config_text", "config_yaml", "config"):
         if isinstance(info.get(key), str):
@@ -140,7 +143,9 @@ def config_from_run_info(info: dict):
             flat.pop("use_sim_time", None)
             flat.pop("side", None)
             return from_flat_dict(flat, partial=True)
-        except Exception:  # noqa: BLE001 - try the next candidate
+        except Exception as exc:  # noqa: BLE001 - try the next candidate
+            if errors is not None:
+                errors.append(f"{type(exc).__name__}: {exc}")
             continue
     return None
 
@@ -158,6 +163,7 @@ class Run:
     reactions: dict = field(default_factory=dict)  # side -> converged reaction records, by step
     grids: dict = field(default_factory=dict)  # side -> grid JSON
     status: dict = field(default_factory=dict)  # last /pistontribo/run_status JSON
+    config_errors: list = field(default_factory=list)  # why the params text in run_info was rejected
     n_trial_states: int = 0
     n_reaction_msgs: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
@@ -204,7 +210,7 @@ def read_run(bag_path) -> Run:
                     reactions[side].append(record_from_msg(msg, layouts.REACTION_FIELDS))
                 else:
                     run.grids[side] = _json(msg.data)
-    except BagError:
+    except (BagError, InspectError):
         raise
     except Exception as exc:  # noqa: BLE001 - unreadable bag: name the path and the reason
         raise BagError(f"{path}: cannot be read as a rosbag2 MCAP bag ({type(exc).__name__}: {exc})") from exc
@@ -212,7 +218,7 @@ def read_run(bag_path) -> Run:
     for s in SIDES:
         run.n_reaction_msgs[s] = len(reactions[s])
         run.reactions[s] = converged_by_step(reactions[s])
-    cfg = config_from_run_info(run.run_info) if run.run_info else None
+    cfg = config_from_run_info(run.run_info, run.config_errors) if run.run_info else None
     run.config_from_bag = cfg is not None
     run.config = cfg if cfg is not None else Config()
     if not run.states:
@@ -294,7 +300,8 @@ def roelands_alpha(eta0_Pa_s: float, z: float) -> float:
     """Roelands-equivalent pressure-viscosity coefficient at p = 0 (1/Pa).
 
     d ln(eta)/dp at p = 0 of eta0 exp{(ln eta0 + 9.67)[-1 + (1 + p/p0)^Z]}:
-    alpha = Z (ln eta0 + 9.67) / p0, p0 = 1.96e8 Pa (Hamrock, ch. on viscosity/pressure).
+    alpha = Z (ln eta0 + 9.67) / p0, p0 = 1.96e8 Pa (the pressure-viscosity coefficient that
+    matches Roelands at low pressure, as Hamrock uses it to define G = alpha E').
     """
     return z * (math.log(eta0_Pa_s) + ROELANDS_LN_ETA_INF) * ROELANDS_P0_INV_Pa
 
@@ -992,7 +999,9 @@ def header_lines(run: Run) -> list:
         lines.append(f"note: bag is truncated (recorder stopped early); read up to the last complete "
                      f"record [{why}]")
     if not run.config_from_bag:
-        lines.append("note: no params file in /pistontribo/run_info; package defaults used for V_d and regimes")
+        why = (f"its params text was rejected ({run.config_errors[0]})" if run.config_errors
+               else "no params file in it")
+        lines.append(f"note: /pistontribo/run_info: {why}; package defaults used for V_d and regimes")
     cfg = run.config
     lines.append(f"V_d = pi/4 bore^2 * 2 r = {displacement_volume_m3(cfg) * 1e6:.2f} cm^3; "
                  f"alpha (Roelands-equivalent) = {roelands_alpha(cfg.lubricant.viscosity_Pa_s, cfg.lubricant.roelands_z):.3e} 1/Pa; "

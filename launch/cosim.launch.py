@@ -37,9 +37,12 @@ def _nodes(context):
         rec = {"bag_path": bag} if bag else {}
         actions.append(Node(package="pistontribo_ros", executable="recorder_node", name="recorder_node",
                             parameters=common + [rec], output="screen"))
+    # the two sides solve in parallel: half the cores each for numba (oversubscription is very slow)
+    threads = os.environ.get("NUMBA_NUM_THREADS") or str(max(1, (os.cpu_count() or 2) // 2))
     for side in ("major", "minor"):
         actions.append(Node(package="pistontribo_ros", executable="lubrication_node", name=f"lubrication_{side}",
-                            parameters=common + [{"side": side, "wait_for_recorder": record}], output="screen"))
+                            parameters=common + [{"side": side, "wait_for_recorder": record}], output="screen",
+                            additional_env={"NUMBA_NUM_THREADS": threads}))
     bench = gas not in ("", "model")
     if bench and gas != "live":
         actions.append(Node(package="pistontribo_ros", executable="bench_replay_node", name="bench_replay_node",

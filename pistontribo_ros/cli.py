@@ -240,6 +240,10 @@ def execute(plan) -> int:
     from . import layouts
     from .nodes import _msgs as M
 
+    # the two sides solve in parallel: give each lubrication process half the cores for numba
+    # (oversubscribed numba threads were measured 15x slower on 2 cores), unless the user chose
+    lub_env = dict(env)
+    lub_env.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
     procs, logfiles = {}, {}
 
     def _term(_signum, _frame):  # SIGTERM: stop the nodes as on Ctrl-C, never orphan them
@@ -278,7 +282,8 @@ def execute(plan) -> int:
     try:
         for name, cmd in specs:
             logfiles[name] = open(os.path.join(logs, f"{name}.log"), "w", encoding="utf-8")
-            procs[name] = subprocess.Popen(cmd, env=env, stdout=logfiles[name], stderr=subprocess.STDOUT,
+            procs[name] = subprocess.Popen(cmd, env=lub_env if name.startswith("lubrication") else env,
+                                           stdout=logfiles[name], stderr=subprocess.STDOUT,
                                            stdin=subprocess.DEVNULL, start_new_session=True)
         with open(os.path.join(logs, "pids.json"), "w", encoding="utf-8") as fh:
             json.dump({"cli": os.getpid(), **{n: p.pid for n, p in procs.items()}}, fh)

@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1028,24 +1029,28 @@ def main(argv=None) -> int:
     except InspectError as exc:
         print(f"pistontribo inspect: error: {exc}", file=sys.stderr)
         return 2
-    for line in header_lines(res["run"]):
-        print(line)
-    print()
-    for line in table_lines(res["rows"]):
-        print(line)
-    print()
-    if res["field_checks"]:
-        for line in field_check_lines(res["field_checks"]):
+    try:
+        for line in report_lines(res):
             print(line)
-        print()
-    for line in res["notes"]:
-        print(line)
-    print("regimes: IR iso-viscous rigid, VR piezo-viscous rigid, IE iso-viscous elastic, "
-          "VE piezo-viscous elastic (Johnson/Hamrock groups; see docs/inspect.md); shares over the steps "
-          f"with entrainment speed >= {REVERSAL_SPEED_M_S} m/s (reversal steps are pure squeeze, not classified)")
-    print("FMEP contribution = friction work over the window / V_d of one cylinder")
-    print(f"wrote {len(res['files'])} files to {res['out']}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # output piped into `head` & co.: the files are written anyway
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
+
+
+def report_lines(res) -> list:
+    """Everything ``main`` prints after a successful inspect."""
+    lines = header_lines(res["run"]) + [""] + table_lines(res["rows"]) + [""]
+    if res["field_checks"]:
+        lines += field_check_lines(res["field_checks"]) + [""]
+    lines += list(res["notes"])
+    lines.append("regimes: IR iso-viscous rigid, VR piezo-viscous rigid, IE iso-viscous elastic, "
+                 "VE piezo-viscous elastic (Johnson/Hamrock groups; see docs/inspect.md); g_V, g_E at the "
+                 "peak-load step; shares over the steps with entrainment speed >= "
+                 f"{REVERSAL_SPEED_M_S} m/s (reversal steps are pure squeeze, not classified)")
+    lines.append("FMEP contribution = friction work over the window / V_d of one cylinder")
+    lines.append(f"wrote {len(res['files'])} files to {res['out']}")
+    return lines
 
 
 if __name__ == "__main__":

@@ -120,7 +120,7 @@ def ehl_line_contact():
     h_ph = ref.pan_hamrock_min_film(wl, R, Ep, eta0, um, lub.roelands_alpha_1_Pa)
     c0 = h_ph - np.min((hr + el.deflection(ph))[:, 1])
     mask = np.zeros((nx, 3), bool)
-    mask[1:-1, 1] = True
+    mask[:, 1] = True  # the whole line, edge nodes included (their film enters the faces)
     res = solve_reynolds(hr, dx, dy, um, lub, elastic=el, p_init_Pa=ph,
                          floating=[FloatingRegion(mask, wl * dy, c0)], max_iter=200)
     return dict(res=res, lub=lub, Ep=Ep, R=R, wl=wl, eta0=eta0, um=um, pH=pH, dy=dy, b=b)
@@ -152,7 +152,7 @@ def test_floating_region_rigid_consistent_with_fixed_offset():
     dx, dy = x[1] - x[0], 1.0
     h = long_bearing(5e-6 + x ** 2 / (2 * 0.01))
     mask = np.zeros(h.shape, bool)
-    mask[1:-1, 1] = True
+    mask[:, 1] = True
     target = 5e3  # N over the 1 m wide strip
     res = solve_reynolds(h, dx, dy, 1.0, ISO, floating=[FloatingRegion(mask, target, 0.0)])
     assert res.success, res.message

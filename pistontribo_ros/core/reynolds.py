@@ -65,6 +65,7 @@ complement with one extra multigrid solve per region).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -134,9 +135,39 @@ def _band_solve(W, Lm, piv, n, b, x):
         x[c] = s / W[c, b]
 
 
+@njit(cache=True)
+def _tri_factor(B, W, n):
+    """Thomas factorisation of a tridiagonal line (b = 1, symmetric M-matrix case):
+    W[i, 0] = sub-diagonal, W[i, 1] = 1 / pivot, W[i, 2] = modified super-diagonal."""
+    cprev = 0.0
+    for i in range(n):
+        a = B[i, 0] if i > 0 else 0.0
+        den = B[i, 1] - a * cprev
+        if den == 0.0:
+            den = 1e-300
+        W[i, 0] = a
+        W[i, 1] = 1.0 / den
+        cprev = (B[i, 2] if i < n - 1 else 0.0) / den
+        W[i, 2] = cprev
+
+
+@njit(cache=True)
+def _tri_solve(W, n, x):
+    y = 0.0
+    for i in range(n):
+        y = (x[i] - W[i, 0] * y) * W[i, 1]
+        x[i] = y
+    for i in range(n - 2, -1, -1):
+        x[i] -= W[i, 2] * x[i + 1]
+
+
 @njit(cache=True, parallel=True)
 def _factor_lines(B0, b, W, Lm, piv):
     ny, nx, nb = B0.shape
+    if b == 1:
+        for j in prange(ny):
+            _tri_factor(B0[j], W[j], nx)
+        return
     for j in prange(ny):
         for i in range(nx):
             for k in range(3 * b + 1):
@@ -164,7 +195,10 @@ def _zebra_sweep(W, Lm, piv, Bm, Bp, b, rhs, e, color):
                     if j < ny - 1:
                         s -= Bp[j, i, k] * e[j + 1, col]
             x[i] = s
-        _band_solve(W[j], Lm[j], piv[j], nx, b, x)
+        if b == 1:
+            _tri_solve(W[j], nx, x)
+        else:
+            _band_solve(W[j], Lm[j], piv[j], nx, b, x)
         for i in range(nx):
             e[j, i] = x[i]
 
@@ -507,13 +541,32 @@ def _line_conv(v, K, r, out):
 
 
 # ============================================================================ multigrid
+# Serial twins of the parallel kernels for small levels: a parallel region costs a thread
+# hand-off, which dominates on coarse levels (and on a loaded machine).
+_PAR_MIN_NODES = 60_000
+_zebra_sweep_s = njit(cache=True)(_zebra_sweep.py_func)
+_residual_op_s = njit(cache=True)(_residual_op.py_func)
+_restrict_s = njit(cache=True)(_restrict.py_func)
+_prolong_add_s = njit(cache=True)(_prolong_add.py_func)
+_galerkin_s = njit(cache=True)(_galerkin.py_func)
+_factor_lines_s = njit(cache=True)(_factor_lines.py_func)
+_faces_s = njit(cache=True)(_faces.py_func)
+_residual_s = njit(cache=True)(_residual.py_func)
+_assemble_s = njit(cache=True)(_assemble.py_func)
+_apply_mask_s = njit(cache=True)(_apply_mask.py_func)
+_source_s = njit(cache=True)(_source.py_func)
+_front_extend_s = njit(cache=True)(_front_extend.py_func)
+_apply_dh_s = njit(cache=True)(_apply_dh.py_func)
+_line_conv_s = njit(cache=True)(_line_conv.py_func)
+
 
 class _Level:
-    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny")
+    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny", "par")
 
     def __init__(self, ny, nx, b):
         nb = 2 * b + 1
         self.ny = ny
+        self.par = ny * nx >= _PAR_MIN_NODES
         self.B0 = np.zeros((ny, nx, nb))
         self.Bm = np.zeros((ny, nx, nb))
         self.Bp = np.zeros((ny, nx, nb))
@@ -541,18 +594,23 @@ class _Multigrid:
     def fine(self):
         return self.levels[0]
 
-    def setup(self):
-        """Factor the fine level (B0, Bm, Bp, mask already filled) and build the coarse ones."""
+    def setup(self, coarse=True):
+        """Factor the fine level (B0, Bm, Bp, mask already filled) and build the coarse ones
+        (``coarse=False`` keeps the previous coarse levels: a slightly stale coarse operator
+        only slows the correction, the fine level defines the solution)."""
         b = self.b
         L0 = self.levels[0]
-        _factor_lines(L0.B0, b, L0.W, L0.Lm, L0.piv)
+        (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv)
+        if not coarse:
+            return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
-            _galerkin(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
-            _factor_lines(lc.B0, b, lc.W, lc.Lm, lc.piv)
+            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
+            (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
 
     def _smooth(self, L, rhs, e, order=(0, 1)):
+        k = _zebra_sweep if L.par else _zebra_sweep_s
         for c in order:
-            _zebra_sweep(L.W, L.Lm, L.piv, L.Bm, L.Bp, self.b, rhs, e, c)
+            k(L.W, L.Lm, L.piv, L.Bm, L.Bp, self.b, rhs, e, c)
 
     def vcycle(self, l, rhs, e):
         L = self.levels[l]
@@ -561,12 +619,12 @@ class _Multigrid:
                 self._smooth(L, rhs, e)
             return
         self._smooth(L, rhs, e, (0, 1))
-        _residual_op(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+        (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
         Lc = self.levels[l + 1]
-        _restrict(L.res, L.mask, Lc.rhs)
+        (_restrict if L.par else _restrict_s)(L.res, L.mask, Lc.rhs)
         Lc.e[...] = 0.0
         self.vcycle(l + 1, Lc.rhs, Lc.e)
-        _prolong_add(Lc.e, L.mask, e)
+        (_prolong_add if L.par else _prolong_add_s)(Lc.e, L.mask, e)
         self._smooth(L, rhs, e, (1, 0))
 
     def solve(self, rhs, e, rtol, max_cycles):
@@ -579,7 +637,7 @@ class _Multigrid:
         ratio = 1.0
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
-            _residual_op(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+            (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
             ratio = float(np.max(np.abs(L.res))) / r0
             if ratio <= rtol:
                 return c, ratio
@@ -662,13 +720,32 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit):
     return k_used
 
 
+_WS = threading.local()
+
+
+def _workspace(ny, nx, b):
+    """Multigrid work arrays, kept per thread for the last few grid shapes."""
+    cache = getattr(_WS, "cache", None)
+    if cache is None:
+        cache = _WS.cache = {}
+    key = (ny, nx, b)
+    mg = cache.pop(key, None)
+    if mg is None:
+        mg = _Multigrid(ny, nx, b)
+    cache[key] = mg
+    while len(cache) > 3:
+        cache.pop(next(iter(cache)))
+    return mg
+
+
 # ============================================================================ public records
 
 @dataclass(frozen=True)
 class FloatingRegion:
     """A film region whose uniform offset (m, + opens the gap) balances a target load.
 
-    ``mask``: (nx, ny) bool, True where the region's film (e.g. a ring face) is;
+    ``mask``: (nx, ny) bool, True where the region's film (e.g. a ring face) is; include the
+    domain-edge nodes the body covers (their film enters the edge face conductances);
     ``target_load_N``: required ``sum_{mask} p dA`` (N); ``offset_init_m``: start value.
     """
 
@@ -843,7 +920,16 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if dtinv:
         hp_t = np.ascontiguousarray(h_prev.T)
         gp_fixed = None if rho_prev is None else np.ascontiguousarray((rho_prev * h_prev).T)
-    mg = _Multigrid(ny, nx, b)
+    mg = _workspace(ny, nx, b)
+    par = nx * ny >= _PAR_MIN_NODES
+    k_faces = _faces if par else _faces_s
+    k_residual = _residual if par else _residual_s
+    k_assemble = _assemble if par else _assemble_s
+    k_apply_mask = _apply_mask if par else _apply_mask_s
+    k_source = _source if par else _source_s
+    k_front_extend = _front_extend if par else _front_extend_s
+    k_apply_dh = _apply_dh if par else _apply_dh_s
+    k_line_conv = _line_conv if par else _line_conv_s
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     w_buf = np.zeros((nx, ny))
@@ -891,8 +977,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             gp = zero_gp
             hs = zero_gp
-        _faces(rho, h, eta, Axf, Ayf)
-        _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F)
+        k_faces(rho, h, eta, Axf, Ayf)
+        k_residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F)
         if not np.all(np.isfinite(F)):
             message = f"diverged at iteration {it}: non-finite Reynolds residual"
             break
@@ -905,7 +991,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             ext_y = int(pz.sum(axis=0).max()) // 2
             K = K_near.copy()
             K[r] += ein_far * (elastic.window_sum(ext_x, ext_y) - float(K_near.sum()))
-        _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
         pscale = max(float(p.max()) - pcav, 1.0)
         phi = np.minimum(p - pcav, F / diag)
         phi[boundary] = 0.0
@@ -933,8 +1019,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # and the Newton step re-activates those that come out below p_cav.  Only where the
         # pointwise rule itself asks for growth (F < 0 at the first cavitated node), so a
         # state that satisfies the complementarity conditions is never disturbed.
-        _source(p, g, gp, u, dx, dtinv, S)
-        _front_extend(p, pcav, F, S, Axf, dx, spec_buf)
+        k_source(p, g, gp, u, dx, dtinv, S)
+        k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
         fixed = fixed & ~(spec_buf & interior)
         dpA = np.where(fixed & interior, pcav - p, 0.0)
         if np.any(dpA):
@@ -942,9 +1028,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             np.negative(F, out=rhs)
         rhs[fixed] = 0.0
-        reuse = linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)
-        if not reuse:
-            _apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+        same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
+        if not (linear and same):
+            k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
             mg.setup()
         fixed_prev = fixed
         if rigid:
@@ -966,8 +1052,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 gk = rho * hpert
                 Axp = np.empty_like(Axf)
                 Ayp = np.empty_like(Ayf)
-                _faces(rho, hpert, eta, Axp, Ayp)
-                _residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
+                k_faces(rho, hpert, eta, Axp, Ayp)
+                k_residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
                 sk = (Fpert - F) / delta
                 sk[fixed] = 0.0
                 zk = np.zeros((ny, nx))
@@ -1005,12 +1091,19 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             elif merit < prev_merit:
                 omega = min(1.0, 1.25 * omega)
         prev_merit = merit
-        p_new = p + omega * dp
+        # trust region: one step may at most triple the peak pressure above p_cav (guards the
+        # piezoviscous Newton against run-away spikes that lock a node with eta -> inf)
+        om = omega
+        pk = float(p.max()) - pcav
+        dmax = float(dp.max())
+        if not linear and pk > 0.0 and dmax > 2.0 * pk:
+            om = omega * 2.0 * pk / dmax
+        p_new = p + om * dp
         np.maximum(p_new, pcav, out=p_new)
         p_new[boundary] = amb
         pchange = float(np.abs(p_new - p).max()) / max(float(p_new.max()) - pcav, 1.0)
         p = p_new
-        offsets = offsets + omega * dc
+        offsets = offsets + om * dc
 
     # ------------------------------------------------------------------ result
     hmin_raw_final = hmin_raw

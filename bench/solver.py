@@ -13,7 +13,8 @@ Cases: rigid iso-viscous; elastic (E' of Al/Al, 80.8 GPa) piezo-viscous + compre
 deflection opens the gap, so it carries less: the load column says how much).  Naive
 reference, same discretisation and the same
 semismooth-Newton cavitation rule: scipy.sparse.linalg.spsolve of the Newton system every
-iteration and the deflection by direct summation, run where it fits.
+iteration (elastic: full Newton with the dense direct-summation influence matrix in the
+Jacobian, numpy.linalg.solve) and the deflection by direct summation, run where it fits.
 
 Usage: python bench/solver.py [--quick] [--repeats N]
 """
@@ -36,7 +37,7 @@ import scipy.sparse.linalg as spla
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from pistontribo_ros.core.config import ElasticParams  # noqa: E402
-from pistontribo_ros.core.elastic import ElasticInfluence, deflection_direct  # noqa: E402
+from pistontribo_ros.core.elastic import ElasticInfluence, deflection_direct, patch_kernel  # noqa: E402
 from pistontribo_ros.core.lubricant import Lubricant  # noqa: E402
 from pistontribo_ros.core.reynolds import FloatingRegion, solve_reynolds  # noqa: E402
 
@@ -83,7 +84,7 @@ def _upwind(nx, u, dx):
     return sp.csr_matrix((vals, (rows, cols)), shape=(nx, nx))
 
 
-def naive_solve(h_r, dx, dy, u, lub, Ep=None, p0=None, tol=1e-5, max_iter=200):
+def naive_solve(h_r, dx, dy, u, lub, Ep=None, p0=None, tol=1e-5, max_iter=200, omega=1.0):
     nx, ny = h_r.shape
     n = nx * ny
     idx = np.arange(n).reshape(nx, ny)
@@ -92,6 +93,7 @@ def naive_solve(h_r, dx, dy, u, lub, Ep=None, p0=None, tol=1e-5, max_iter=200):
     Dx = sp.kron(_upwind(nx, u, dx), sp.identity(ny), format="csr")
     p = np.zeros((nx, ny)) if p0 is None else p0.copy()
     pchange = math.inf
+    Kmat = None
     for it in range(max_iter + 1):
         w = deflection_direct(p, dx, dy, Ep) if Ep else 0.0
         h = h_r + w
@@ -111,10 +113,7 @@ def naive_solve(h_r, dx, dy, u, lub, Ep=None, p0=None, tol=1e-5, max_iter=200):
         F = P @ p.ravel() + u * (Dx @ g)
         F[~interior.ravel()] = 0.0
         J = (P + u * Dx @ sp.diags((drho * h).ravel())).tocsr()
-        if Ep:
-            K0 = 2 / (math.pi * Ep) * 4 * (dx / 2 * math.asinh(dy / dx) + dy / 2 * math.asinh(dx / dy))
-            J = J + u * Dx @ sp.diags(rho.ravel() * K0)
-        d = J.diagonal()
+        d = J.diagonal().copy()
         d[d == 0] = 1.0
         pv = p.ravel()
         if it > 0 and pchange <= tol:
@@ -124,8 +123,18 @@ def naive_solve(h_r, dx, dy, u, lub, Ep=None, p0=None, tol=1e-5, max_iter=200):
         dp = np.where(fixed & interior.ravel(), -pv, 0.0)
         rhs = -F - J @ dp
         Jff = J[free][:, free]
-        dp[free] = spla.spsolve(Jff.tocsc(), rhs[free])
-        pn = np.maximum(pv + dp, 0.0)
+        if Ep:
+            # full Newton: dense elastic Jacobian u Dx diag(rho) K (direct-summation kernel)
+            if Kmat is None:
+                ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+                ii, jj = ii.ravel(), jj.ravel()
+                Kmat = patch_kernel((ii[:, None] - ii[None, :]) * dx, (jj[:, None] - jj[None, :]) * dy,
+                                    dx, dy, Ep)
+            Je = (u * (Dx @ sp.diags(rho.ravel()))).toarray() @ Kmat
+            dp[free] = np.linalg.solve(Jff.toarray() + Je[np.ix_(free, free)], rhs[free])
+        else:
+            dp[free] = spla.spsolve(Jff.tocsc(), rhs[free])
+        pn = np.maximum(pv + omega * dp, 0.0)
         pn[~interior.ravel()] = 0.0
         pchange = float(np.abs(pn - pv).max()) / max(float(pn.max()), 1.0)
         p = pn.reshape(nx, ny)

@@ -64,7 +64,8 @@ def _parser():
     r.add_argument("--full-precision", action="store_true", help="also publish float64 fields (*_f64)")
     r.add_argument("--field-every", type=int, default=1, help="publish fields every N converged steps")
     r.add_argument("--exchange-timeout", type=float, default=30.0,
-                   help="s without a reaction before the trial is resent (default 30)")
+                   help="s without a reaction before the trial is resent (default 30, at 450x45; "
+                        "scaled with the mesh node count above it)")
     r.add_argument("--timeout", type=float, default=0.0, help="stop the run after this wall time, s (0: none)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--cosim-module", default="pistontribo_ros.core.cosim", help=argparse.SUPPRESS)
@@ -219,6 +220,8 @@ def execute(plan) -> int:
     os.environ.update({k: v for k, v in env.items() if k.startswith(("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_"))})
     logs = os.path.join(out, "logs")
     common = ["use_sim_time:=true"]
+    # timeouts grow with the mesh (a solve's cost does): x1 at the default 450x45, x16 at 1800x180
+    scale = max(1.0, plan["cfg"].solver.mesh_nx * plan["cfg"].solver.mesh_ny / (450.0 * 45.0))
     cosim = [f"cosim_module:={args.cosim_module}"]
     specs = [("recorder", _node_cmd("recorder_node", params, common + [f"bag_path:={plan['bag']}"]))]
     for side in ("major", "minor"):
@@ -232,7 +235,7 @@ def execute(plan) -> int:
     specs.append(("dynamics", _node_cmd("dynamics_node", params, common + [
         "wait_for_recorder:=true", f"params_file:={params}", f"run_context_file:={plan['ctx']}",
         f"gas_input:={'bench' if plan['bench'] else 'model'}",
-        f"exchange_timeout_s:={args.exchange_timeout}"] + cosim)))
+        f"exchange_timeout_s:={args.exchange_timeout * scale}", f"first_timeout_s:={300.0 * scale}"] + cosim)))
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions

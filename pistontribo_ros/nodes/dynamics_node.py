@@ -416,7 +416,7 @@ class DynamicsNode(Node):
         self.phase = "done"
         self.done_future.set_result(ok)
 
-    def flush(self, timeout_s=5.0):
+    def flush(self, timeout_s=2.0):
         for p in (self.pub_state, self.pub_trial, self.pub_status, self.pub_clock, self.pub_joint, self.pub_gas):
             p.wait_for_all_acked(Duration(seconds=timeout_s))
 

@@ -221,7 +221,7 @@ class LubricationNode(Node):
         if not self.done_future.done():
             self.done_future.set_result("error")
 
-    def flush(self, timeout_s=5.0):
+    def flush(self, timeout_s=2.0):
         for p in [self.pub_reaction, self.pub_diag, *self.pub_fields.values(), *self.pub_f64.values()]:
             p.wait_for_all_acked(Duration(seconds=timeout_s))
 

@@ -72,6 +72,17 @@
       liner_modulus_Pa: 7.2e10       # refs: Nikasil-coated aluminium liner; coating modulus not
                                      # published, aluminium substrate used (choice)
       liner_poisson: 0.33
+    asperity:                        # Greenwood-Tripp contact of the skirt (the paper has none;
+                                     # without it the flat skirt's top edge reaches the liner
+                                     # late in the power stroke and no cycle can be completed)
+      enabled: true
+      composite_roughness_m: 2.0e-7  # refs: composite RMS roughness 0.1-0.2 um (seed paper); upper
+                                     # value for the rougher skirt (choice)
+      eta_beta_sigma: 0.04           # Greenwood & Tripp (1970) roughness parameter, usual value
+      sigma_over_beta: 0.001         # Greenwood & Tripp (1970), usual value
+      boundary_friction_coefficient: 0.1  # choice: boundary friction of lubricated Al/Nikasil
+      film_floor_m: 2.0e-8           # choice: film the Reynolds equation sees where the rigid skirt
+                                     # film would close (0.1 sigma); the asperities carry the load
     gas:
       source: model                  # 'model' or a CSV trace path (crank_angle_deg, pressure_Pa)
       peak_pressure_Pa: 1.2e7        # 12 MPa peak (paper)
@@ -88,10 +99,13 @@
     solver:
       mesh_nx: 450                   # axial nodes per side (paper mesh: 1800)
       mesh_ny: 45                    # circumferential nodes per side (paper mesh: 180)
-      pressure_tol: 1.0e-4           # eq. 24, relative pressure change (the paper's 0.1 is read
-                                     # as a percentage)
-      residual_tol: 1.0e-6           # scaled Reynolds residual
-      max_iterations: 200
+      pressure_tol: 1.0e-3           # eq. 24, relative pressure change (the paper prints 0.1;
+                                     # read as 0.1 %)
+      residual_tol: 1.0e-2           # scaled Reynolds residual and each ring's relative load-
+                                     # balance error: 1 %, as eq. 22 for the dynamics (choice:
+                                     # the EIN Jacobian omits d(h^3)/dp, so the last 1 % of a
+                                     # heavily loaded elastic ring converges only linearly)
+      max_iterations: 100
       ein_radius: 2                  # near-field half width of the EIN Jacobian, nodes
       ambient_pressure_Pa: 0.0       # gauge pressure on the open edges (Reynolds BC)
     dynamics:

@@ -43,6 +43,7 @@ REACTION_FIELDS = (
     "skirt_share_load_N", "oil_ring_load_N", "compression_ring_load_N",
     "oil_ring_offset_m", "compression_ring_offset_m",
     "friction_power_W", "converged", "iterations", "residual", "wall_time_s",
+    "asperity_load_N",
 )
 
 CONTACTS = ("skirt", "oil_ring", "compression_ring")

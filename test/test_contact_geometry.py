@@ -63,10 +63,44 @@ def test_ring_targets(cfg):
     assert oil == pytest.approx(1.0e6 * area(cfg.rings.oil_control))
 
 
-def test_touching_skirt_rejected(cfg):
-    pc = PistonContact(cfg, "major", (120, 12))
+def test_touching_skirt_rejected_without_asperity_contact(cfg):
+    pc = PistonContact(cfg.replace(**{"asperity.enabled": False}), "major", (120, 12))
     with pytest.raises(SolverInputError, match="touches the liner"):
         pc.solve(_state(e_t=80e-6, e_b=80e-6))
+
+
+def test_greenwood_tripp_pressure_closed_form(cfg):
+    """p_a = K E' 4.4086e-5 (4 - h/sigma)^6.804 on the skirt rows, zero above 4 sigma and off the skirt."""
+    pc = PistonContact(cfg, "major", (120, 12))
+    a = cfg.asperity
+    sig = a.composite_roughness_m
+    K = (8 * math.sqrt(2) / 15) * math.pi * a.eta_beta_sigma ** 2 * math.sqrt(a.sigma_over_beta)
+    gap = np.full((120, 12), 2.0 * sig)
+    p = pc.asperity_pressure(gap)
+    sk = pc.masks["skirt"]
+    expect = K * cfg.elastic.reduced_modulus_Pa * 4.4086e-5 * 2.0 ** 6.804
+    assert np.allclose(p[sk], expect, rtol=1e-12)
+    assert np.all(p[~sk] == 0.0)
+    assert np.all(pc.asperity_pressure(np.full((120, 12), 4.01 * sig)) == 0.0)
+    # deeper penetration is resisted ever more stiffly
+    assert pc.asperity_pressure(np.full((120, 12), -sig))[sk][0] > pc.asperity_pressure(gap * 0)[sk][0] > expect
+
+
+def test_touching_skirt_is_carried_by_asperities(cfg):
+    """A state whose rigid skirt film closes is solved: the asperities carry load, the moment
+    and the friction include it."""
+    pc = PistonContact(cfg, "major", (120, 12))
+    res = pc.solve(_state(e_t=58.5e-6, e_b=58.5e-6))
+    sm = res.summary
+    assert res.success
+    assert sm["asperity_load_N"] > 0.0
+    # the rigid film would close by ~0.4 um near the thrust axis; the film pressure's deflection
+    # reopens it, to within the asperities' reach (4 sigma)
+    assert sm["skirt_min_film_m"] < 4 * cfg.asperity.composite_roughness_m
+    assert sm["skirt_load_N"] > sm["asperity_load_N"] * 0.999
+    assert res.reaction.force_z_N < 0.0  # pushes the piston back towards the minor side
+    free = PistonContact(cfg, "major", (120, 12)).solve(_state(e_t=20e-6, e_b=20e-6))
+    assert free.summary["asperity_load_N"] == 0.0
 
 
 def test_too_coarse_for_rings(cfg):

@@ -130,6 +130,17 @@ class ElasticParams:
 
 
 @dataclass(frozen=True)
+class AsperityParams:
+    enabled: bool = _f(True, doc="Greenwood-Tripp asperity contact on the skirt")
+    composite_roughness_m: float = _f(0.2e-6, 0.0, 2e-5, lo_open=True, unit="m", doc="sigma, composite RMS")
+    eta_beta_sigma: float = _f(0.04, 0.0, 1.0, lo_open=True, unit="", doc="asperity density x radius x sigma")
+    sigma_over_beta: float = _f(1e-3, 0.0, 1.0, lo_open=True, unit="", doc="sigma / asperity radius")
+    boundary_friction_coefficient: float = _f(0.1, 0.0, 1.0, unit="", doc="mu of the asperity load")
+    film_floor_m: float = _f(0.02e-6, 0.0, 1e-5, lo_open=True, unit="m",
+                             doc="hydrodynamic film where the rigid skirt film would close")
+
+
+@dataclass(frozen=True)
 class GasParams:
     source: str = _f("model", doc="'model' or a path to a CSV trace (crank_angle_deg, pressure_Pa)")
     peak_pressure_Pa: float = _f(12.0e6, 1e5, 50e6, unit="Pa")
@@ -149,9 +160,10 @@ class GasParams:
 class SolverParams:
     mesh_nx: int = _f(450, 8, 10000, unit="", doc="axial nodes per side")
     mesh_ny: int = _f(45, 4, 2000, unit="", doc="circumferential nodes per side")
-    pressure_tol: float = _f(1e-4, 0.0, 0.5, lo_open=True, unit="", doc="eq. 24 relative pressure change")
-    residual_tol: float = _f(1e-6, 0.0, 1.0, lo_open=True, unit="", doc="scaled Reynolds residual")
-    max_iterations: int = _f(200, 1, 100000, unit="")
+    pressure_tol: float = _f(1e-3, 0.0, 0.5, lo_open=True, unit="", doc="eq. 24 relative pressure change")
+    residual_tol: float = _f(1e-2, 0.0, 0.5, lo_open=True, unit="",
+                             doc="scaled Reynolds residual and relative ring load-balance error")
+    max_iterations: int = _f(100, 1, 100000, unit="")
     ein_radius: int = _f(2, 0, 10, unit="", doc="near-field half width (nodes) of the EIN Jacobian")
     ambient_pressure_Pa: float = _f(0.0, 0.0, 1e6, unit="Pa", doc="gauge pressure at open edges")
 
@@ -198,6 +210,7 @@ class Config:
     rings: RingPackParams = field(default_factory=RingPackParams)
     lubricant: LubricantParams = field(default_factory=LubricantParams)
     elastic: ElasticParams = field(default_factory=ElasticParams)
+    asperity: AsperityParams = field(default_factory=AsperityParams)
     gas: GasParams = field(default_factory=GasParams)
     solver: SolverParams = field(default_factory=SolverParams)
     dynamics: DynamicsParams = field(default_factory=DynamicsParams)

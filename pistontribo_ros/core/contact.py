@@ -24,8 +24,10 @@ behind the ring: 1 for the compression ring, 0 for the oil-control ring), impose
 region of the Reynolds solve.  The ring data and their sources are in config/f1_v10.yaml.
 
 What each reported load includes (``SideResult``):
-  * ``load_N``: pressure integral over the whole side, skirt + both rings (seed eq. 21);
-  * ``skirt_load_N``, ``oil_ring_load_N``, ``compression_ring_load_N``: per contact;
+  * ``load_N``: pressure integral over the whole side, skirt + both rings (seed eq. 21), plus
+    the skirt's asperity load;
+  * ``skirt_load_N`` (hydrodynamic + asperity), ``oil_ring_load_N``, ``compression_ring_load_N``
+    (hydrodynamic): per contact; ``asperity_load_N``: the skirt's asperity share alone;
   * ``reaction.force_z_N`` / ``moment_Nm`` (what the dynamics receives): with
     ``rings.model = floating`` (default) the skirt film only, since a ring's film load is balanced
     by its own tension and gas load, plus the moment of the axial friction of all contacts (ring
@@ -36,6 +38,19 @@ What each reported load includes (``SideResult``):
     on the piston surface, tau = eta U / h - (h/2) dp/dx with the liner sliding at U = -x_dot in
     the piston frame, integrated over the full film (cavitated zones counted as full film: an
     upper bound of the Couette part there).
+
+Asperity contact (``asperity.enabled``, not in the seed): where the skirt film approaches the
+composite roughness sigma the asperities carry load by Greenwood & Tripp (1970),
+
+    p_a = K E' F_5/2(h / sigma),  K = (8 sqrt(2) / 15) pi (eta beta sigma)^2 sqrt(sigma / beta),
+    F_5/2(l) = 4.4086e-5 (4 - l)^6.804 for l < 4, else 0            (Hu et al. 1994 fit),
+
+on the skirt rows only (the floating rings balance their own load; their films stay above
+2 sigma through the default window), evaluated on the solved film h (rigid + deflection; where
+the rigid film would close, the Reynolds equation sees ``asperity.film_floor_m`` and p_a uses the
+unfloored gap, so a penetration is resisted stiffly).  The asperity deflection is not fed back to
+the film.  Boundary friction mu_b p_a opposes the sliding.  p_a enters ``asperity_load_N``,
+``skirt_load_N`` (hydrodynamic + asperity), the reaction force, moment and friction.
 
 Entrainment: in the piston frame the film shape is fixed and the liner slides at -x_dot, so
 u = -x_dot / 2 (the seed's u = x_dot/2 is written in the liner frame).
@@ -121,6 +136,10 @@ class PistonContact:
         self.elastic = (ElasticInfluence.from_params(nx, ny, self.grid.dx_m, self.grid.dy_m, cfg.elastic)
                         if cfg.elastic.enabled else None)
         self.x_pin = p.length_m - p.pin_from_top_m
+        a = cfg.asperity
+        self.asperity = a.enabled
+        self._gt_k = ((8.0 * math.sqrt(2.0) / 15.0) * math.pi * a.eta_beta_sigma ** 2 * math.sqrt(a.sigma_over_beta)
+                      * cfg.elastic.reduced_modulus_Pa)
         self._build_geometry()
         self._p_prev_solve = None  # warm start (last solve)
         self._offsets = [2e-6, 2e-6]
@@ -183,9 +202,16 @@ class PistonContact:
         h_rigid = self.rigid_film(state)
         if not np.all(np.isfinite(h_rigid)):
             raise SolverInputError("state: non-finite film (check e_t_m, e_b_m)")
-        if np.min(h_rigid[self._skirt_rows]) <= 0:
+        gap = h_rigid
+        if self.asperity:
+            # the asperities carry the load where the skirt film would close (see module doc)
+            h_rigid = h_rigid.copy()
+            sk = self._skirt_rows
+            h_rigid[sk] = np.maximum(h_rigid[sk], self.cfg.asperity.film_floor_m)
+        elif np.min(h_rigid[self._skirt_rows]) <= 0:
             raise SolverInputError(f"state: the skirt touches the liner (rigid film {np.min(h_rigid) * 1e6:.2f} um "
-                                   f"at e_t = {state.e_t_m * 1e6:.2f} um, e_b = {state.e_b_m * 1e6:.2f} um)")
+                                   f"at e_t = {state.e_t_m * 1e6:.2f} um, e_b = {state.e_b_m * 1e6:.2f} um) "
+                                   f"and asperity.enabled is false")
         targets = self.ring_targets(state)
         floating = [FloatingRegion(self.masks[name], t, off)
                     for (name, _ring, _rows), t, off in zip(self._ring_profiles, targets, self._offsets)]
@@ -196,11 +222,12 @@ class PistonContact:
         sp = self.cfg.solver
         res = solve_reynolds(h_rigid, self.grid.dx_m, self.grid.dy_m, -0.5 * state.x_dot_m_s, self.lub,
                              elastic=self.elastic, p_init_Pa=self._p_prev_solve, floating=floating,
-                             tol=sp.pressure_tol, max_iter=sp.max_iterations, ein_radius=sp.ein_radius,
+                             tol=sp.pressure_tol, residual_tol=sp.residual_tol, max_iter=sp.max_iterations,
+                             ein_radius=sp.ein_radius,
                              ambient_Pa=sp.ambient_pressure_Pa, **kw)
         self._p_prev_solve = res.p_Pa
         self._offsets = [float(o) for o in res.offsets_m]
-        out = self._reduce(state, res, time.perf_counter() - t0)
+        out = self._reduce(state, res, time.perf_counter() - t0, gap)
         self._last = (res.h_m, res.rho)
         return out
 
@@ -216,16 +243,31 @@ class PistonContact:
         self._p_prev_solve = None
 
     # ---------------------------------------------------------------- reductions
-    def _reduce(self, state, res, wall) -> SideResult:
+    def asperity_pressure(self, gap_m: np.ndarray) -> np.ndarray:
+        """Greenwood-Tripp asperity pressure (Pa) of a gap field (m) on the skirt rows, 0 elsewhere."""
+        out = np.zeros_like(gap_m)
+        if not self.asperity:
+            return out
+        lam = gap_m[self._skirt_rows] / self.cfg.asperity.composite_roughness_m
+        out[self._skirt_rows] = np.where(lam < 4.0, self._gt_k * 4.4086e-5 * np.power(np.maximum(4.0 - lam, 0.0),
+                                                                                        6.804), 0.0)
+        return out
+
+    def _reduce(self, state, res, wall, gap=None) -> SideResult:
         g, s = self.grid, self.sign
-        p, h = res.p_Pa, res.h_m
+        p_h, h = res.p_Pa, res.h_m
         dA = g.dx_m * g.dy_m
         w = _trapezoid_weights(g.nx, g.ny) * dA
         U = -state.x_dot_m_s
-        dpdx = np.gradient(p, g.dx_m, axis=0)
+        dpdx = np.gradient(p_h, g.dx_m, axis=0)
         tau = res.eta * U / h - 0.5 * h * dpdx
+        # asperity pressure on the unfloored gap (rigid + deflection) and its boundary friction
+        p_a = self.asperity_pressure((res.h_m if gap is None else gap + res.deflection_m))
+        if self.asperity and U != 0.0:
+            tau = tau + self.cfg.asperity.boundary_friction_coefficient * p_a * math.copysign(1.0, U)
+        p = p_h + p_a
         lever = (g.x_m - self.x_pin)[:, None]
-        summ = {}
+        summ = {"asperity_load_N": float(np.sum(p_a * w))}
         for name, m in self.masks.items():
             pm = np.where(m, p, 0.0)
             summ[f"{name}_load_N"] = float(np.sum(pm * w))
@@ -247,7 +289,10 @@ class PistonContact:
         mom -= fric_lever * friction
         summ["oil_ring_offset_m"], summ["compression_ring_offset_m"] = self._offsets
         summ["friction_power_W"] = float(-friction * state.x_dot_m_s)
-        summ["min_film_m"] = float(np.min(h))
+        if gap is not None and self.asperity:
+            gmin = float(np.min((gap + res.deflection_m)[self._skirt_rows]))
+            summ["skirt_min_film_m"] = min(summ["skirt_min_film_m"], gmin)  # a closed gap reads <= 0
+        summ["min_film_m"] = min(float(np.min(h)), summ["skirt_min_film_m"])
         reaction = SideReaction(
             side=self.side, force_z_N=fz, moment_Nm=mom, friction_N=friction, load_N=load,
             skirt_load_N=summ["skirt_load_N"], min_film_m=summ["min_film_m"], converged=bool(res.success),

@@ -193,6 +193,7 @@ class SideSolver:
             "oil_ring_offset_m": sm["oil_ring_offset_m"], "compression_ring_offset_m": sm["compression_ring_offset_m"],
             "friction_power_W": sm["friction_power_W"], "converged": 1.0 if res.success else 0.0,
             "iterations": float(res.nit), "residual": res.residual, "wall_time_s": res.wall_time_s,
+            "asperity_load_N": sm["asperity_load_N"],
         }
         assert tuple(rec) == layouts.REACTION_FIELDS
         return SideOutcome(step, iteration, rec, r,

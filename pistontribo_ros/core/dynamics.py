@@ -123,7 +123,12 @@ class PistonDynamics:
         # lateral limit of the skirt's bearing band (the film closes at |e| = clearance)
         s = cfg.skirt
         self._x_band = np.array([s.bottom_chamfer_length_m, s.bearing_length_m - s.top_relief_length_m])
-        self.e_limit_m = 0.98 * p.radial_clearance_m
+        # with asperity contact the film may close: the limit lets it close to 2 sigma of
+        # penetration (Greenwood-Tripp pressure ~ 80 MPa there), a guard against overshooting
+        # trial states, not a constraint the converged motion meets
+        a = cfg.asperity
+        self.e_limit_m = (p.radial_clearance_m + 2.0 * a.composite_roughness_m if a.enabled
+                          else 0.98 * p.radial_clearance_m)
 
     # ------------------------------------------------------------------ loads
     def loads(self, theta_rad: float, friction_N: float = 0.0) -> Loads:
@@ -219,8 +224,12 @@ class NewmarkStep:
         return 1e-3 * self.dyn.cfg.piston.radial_clearance_m / (self.dyn.beta * self.dt ** 2)
 
     def _limited(self, a_from, a_to):
-        """Shorten the step a_from -> a_to until the predicted skirt stays in the clearance."""
+        """Shorten the step a_from -> a_to until the predicted skirt stays in the clearance.
+        A step from a point already beyond the limit is not shortened (shortening it would freeze
+        the iteration there, the reaction has to bring the piston back)."""
         step = a_to - a_from
+        if not self.dyn.within_limit(self.dyn.predict(self.prev, self.dt, a_from)[0]):
+            return a_to
         for _ in range(40):
             e, _v = self.dyn.predict(self.prev, self.dt, a_from + step)
             if self.dyn.within_limit(e):

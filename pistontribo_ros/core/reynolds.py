@@ -5,7 +5,7 @@ Public API
 ----------
 ``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
 dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
-ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None) -> ReynoldsResult``
+ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, residual_tol=None) -> ReynoldsResult``
 
 * ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
   y = circumferential (index j, ``dy_m``).  The full film is
@@ -23,9 +23,9 @@ ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None) -> ReynoldsResult``
   (how a ring floats in its groove).  Masks must not overlap.
 * Boundary: ``p = ambient_Pa`` on all four edges; cavitation pressure ``cavitation_Pa``
   (default ``ambient_Pa``).
-* Convergence: ``tol`` bounds (all three) the eq. 24 relative pressure change of the last
-  Newton step (max-norm, relative to max(p - p_cav)), the scaled complementarity residual and
-  the relative load error of every floating region.  ``max_iter`` caps the Newton iterations;
+* Convergence: ``tol`` bounds the eq. 24 relative pressure change of the last Newton step
+  (max-norm, relative to max(p - p_cav)); ``residual_tol`` (default: ``tol``) bounds the
+  scaled complementarity residual and the relative load error of every floating region.  ``max_iter`` caps the Newton iterations;
   hitting it returns ``success=False`` with a message (never silently).
 
 Returns one frozen :class:`ReynoldsResult` (fields: success, message, nit, p_Pa, h_m,
@@ -77,6 +77,7 @@ from .errors import SolverInputError
 from .lubricant import Lubricant
 
 _EIN_FAR = 0.5
+_FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
 
@@ -644,7 +645,7 @@ class _Multigrid:
         return max_cycles, ratio
 
 
-def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit):
+def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=True):
     """Right-preconditioned GMRES for the full-influence Newton system.
 
     Operator: J v = J_EIN v + dF/dh . (w(v) - K_EIN * v): the banded EIN Jacobian plus the
@@ -657,13 +658,17 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit):
     dh = np.zeros((ny, nx))
     Jv = np.zeros((ny, nx))
 
+    k_res, k_conv, k_dh = (_residual_op, _line_conv, _apply_dh) if par else (_residual_op_s, _line_conv_s,
+                                                                              _apply_dh_s)
+    zero = np.zeros((ny, nx))
+
     def apply_J(v):
-        _residual_op(L0.B0, L0.Bm, L0.Bp, mg.b, np.zeros((ny, nx)), v, Jv)
+        k_res(L0.B0, L0.Bm, L0.Bp, mg.b, zero, v, Jv)
         out = -Jv
         elastic._deflect(v.T, wv)
-        _line_conv(v, K, r, near)
+        k_conv(v, K, r, near)
         np.subtract(wv.T, near, out=dh)
-        _apply_dh(dh, rho, u, dx, dtinv, mask, tmp)
+        k_dh(dh, rho, u, dx, dtinv, mask, tmp)
         return out + tmp
 
     def precond(v):
@@ -833,7 +838,7 @@ def _trap_weights(nx, ny, dx, dy):
 def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
-                   mg_cycles=None, ein_far=None) -> ReynoldsResult:
+                   mg_cycles=None, ein_far=None, residual_tol=None) -> ReynoldsResult:
     """Solve the Reynolds equation with cavitation; see the module docstring for the API."""
     h_r = _field("h_rigid_m", h_rigid_m)
     nx, ny = h_r.shape
@@ -867,6 +872,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         raise SolverInputError(f"elastic: built for grid {elastic.shape} dx={elastic.dx_m:g} dy={elastic.dy_m:g}, "
                                f"film is {(nx, ny)} dx={dx:g} dy={dy:g}")
     tol = _finite_scalar("tol", tol, positive=True)
+    rtol_res = tol if residual_tol is None else _finite_scalar("residual_tol", residual_tol, positive=True)
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise SolverInputError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
     if isinstance(ein_radius, bool) or not isinstance(ein_radius, (int, np.integer)) or ein_radius < 0:
@@ -965,7 +971,17 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         h = hr + w_t
         for k in range(len(regions)):
             h = h + offsets[k] * masks[k]
-        hmin_raw = float(h.min())
+        # Edge nodes (p = ambient) are a cut through a continuous film - for a ring, the
+        # other side's half of the same ring - where the one-sided pressure field under-
+        # estimates the deflection; their film is taken no thinner than at the interior
+        # neighbour (it only enters the Reynolds equation through the edge faces).
+        h[0, :] = np.maximum(h[0, :], h[1, :])
+        h[-1, :] = np.maximum(h[-1, :], h[-2, :])
+        h[:, 0] = np.maximum(h[:, 0], h[:, 1])
+        h[:, -1] = np.maximum(h[:, -1], h[:, -2])
+        # the film must be positive where the Reynolds equation is solved (interior nodes)
+        h_raw = h
+        hmin_raw = float(h[1:-1, 1:-1].min())
         h = np.maximum(h, h_floor)
         rho = lubricant.density(p)
         eta = lubricant.viscosity(p)
@@ -999,13 +1015,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         loads = np.array([float(np.sum(p * area * m)) for m in masks])
         load_err = float(np.max(np.abs(loads - targets) / np.maximum(np.abs(targets), 1e-3))) if regions else 0.0
         history.append((res_norm, pchange, load_err))
-        if it > 0 and res_norm <= tol and pchange <= tol and load_err <= tol and hmin_raw > 0:
+        if it > 0 and res_norm <= rtol_res and pchange <= tol and load_err <= rtol_res and hmin_raw > 0:
             success = True
             message = "converged"
             break
         if it == max_iter:
             message = (f"iteration cap reached: max_iter={max_iter} Newton iterations without convergence "
-                       f"(residual {res_norm:.3g}, pressure change {pchange:.3g}, load error {load_err:.3g}, tol {tol:g})")
+                       f"(residual {res_norm:.3g}, pressure change {pchange:.3g}, load error {load_err:.3g}, "
+                       f"tol {tol:g}, residual_tol {rtol_res:g})")
             break
         nit += 1
         # ----- active set of the semismooth Newton step
@@ -1019,12 +1036,16 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # and the Newton step re-activates those that come out below p_cav.  Only where the
         # pointwise rule itself asks for growth (F < 0 at the first cavitated node), so a
         # state that satisfies the complementarity conditions is never disturbed.
-        k_source(p, g, gp, u, dx, dtinv, S)
-        k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
-        fixed = fixed & ~(spec_buf & interior)
+        # The extension is a predictor for the first iterations only: near convergence it
+        # would free and re-fix the same band of nodes every iteration (a limit cycle of the
+        # active set, seen on ring contacts near TDC), so later iterations use the pointwise rule.
+        if it < _FRONT_EXTEND_ITERS:
+            k_source(p, g, gp, u, dx, dtinv, S)
+            k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
+            fixed = fixed & ~(spec_buf & interior)
         dpA = np.where(fixed & interior, pcav - p, 0.0)
         if np.any(dpA):
-            _residual_op(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
+            (_residual_op if par else _residual_op_s)(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
         else:
             np.negative(F, out=rhs)
         rhs[fixed] = 0.0
@@ -1038,7 +1059,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 mg.solve(bvec, xvec, mg_rtol, mg_cycles)
         else:
             def lin_solve(bvec, xvec, _K=K):
-                _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol, gm_maxit)
+                _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol, gm_maxit, par)
         lin_solve(rhs, e)
         dp = e + dpA
         # ----- floating offsets: bordered system by Schur complement
@@ -1071,15 +1092,21 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             except np.linalg.LinAlgError:
                 dc = np.full(nreg, np.nan)
             for k in range(nreg):
-                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
+                hk = float(np.min(np.where((masks[k] > 0) & interior, h_raw, np.inf)))
                 if not math.isfinite(dc[k]):
                     # degenerate sensitivity (e.g. no pressure yet): hydrodynamic scaling
                     # load ~ h^-2 towards the target
                     ratio = max(loads[k], 1e-30) / max(targets[k], 1e-30)
-                    dc[k] = hk * (min(max(math.sqrt(ratio), 0.5), 2.0) - 1.0)
-                # a step never closes a region's gap by more than half nor opens it more
-                # than twice
-                dc[k] = min(max(dc[k], -0.5 * hk), hk)
+                    dc[k] = hk * (min(max(math.sqrt(ratio), 0.5), 2.0) - 1.0) if hk > 0 else 0.0
+                # a step never closes a region's thinnest interior film by more than half nor
+                # opens it more than twice (at least 0.1 um, so a film at the floor can
+                # reopen); a film already closed is reopened
+                if hk > 0.0:
+                    lo, hi = -0.5 * hk, max(hk, 1e-7)
+                else:
+                    lo = -hk + 1e-9
+                    hi = lo + 1e-7
+                dc[k] = min(max(dc[k], lo), hi)
                 dp = dp - dc[k] * Z[k]
         else:
             dc = np.zeros(0)

@@ -1,5 +1,8 @@
 # pistontribo_ros: the two commands a new user needs.
-#   make run   - set up .venv and run the main job on the shipped default config
+#   make run   - set up .venv and run the main job on the shipped default config: the ROS 2
+#                co-simulation (-60..90 deg, both sides, warm-up first) recorded to runs/<time>/bag,
+#                then its inspection (summary table, CSV, plots in runs/<time>/inspect)
+#   make summary - the secondary dynamics alone over one cycle (spring-damper stand-in film)
 #   make test  - set up .venv and run the whole test suite
 PYTHON ?= python3
 VENV   ?= .venv
@@ -7,8 +10,10 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 CONFIG ?= config/f1_v10.yaml
 PYTEST_ARGS ?=
+RUN_ID := $(shell date +%Y%m%d_%H%M%S)
+OUT    ?= runs/$(RUN_ID)
 
-.PHONY: run test test-all venv bench clean
+.PHONY: run summary test test-all venv bench clean
 
 venv: $(STAMP)
 
@@ -20,6 +25,10 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 run: $(STAMP)
+	$(BIN)/pistontribo run --config $(CONFIG) --output $(OUT)
+	$(BIN)/pistontribo inspect $(OUT)/bag --out $(OUT)/inspect
+
+summary: $(STAMP)
 	$(BIN)/python -m pistontribo_ros.tools.dynamics_summary --config $(CONFIG)
 
 test: $(STAMP)

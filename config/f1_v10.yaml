@@ -97,8 +97,10 @@
       exhaust_valve_open_deg: 130.0  # choice, ATDC firing
       intake_valve_close_deg: -140.0 # choice, before firing TDC
     solver:
-      mesh_nx: 450                   # axial nodes per side (paper mesh: 1800)
-      mesh_ny: 45                    # circumferential nodes per side (paper mesh: 180)
+      mesh_nx: 225                   # axial nodes per side (paper mesh: 1800; choice: dx = 147 um,
+                                     # 7 nodes across the 1 mm top ring; `make run` -60..90 deg
+                                     # at 1 deg in < 3 min on 2 cores; --mesh 1800x180 for the paper)
+      mesh_ny: 23                    # circumferential nodes per side (paper mesh: 180)
       pressure_tol: 1.0e-3           # eq. 24, relative pressure change (the paper prints 0.1;
                                      # read as 0.1 %)
       residual_tol: 1.0e-2           # scaled Reynolds residual and each ring's relative load-
@@ -123,4 +125,4 @@
       warmup_tol_m: 1.0e-7           # cycle-to-cycle change of e_t, e_b below 0.1 um
       warmup_mesh_nx: 120
       warmup_mesh_ny: 12
-      warmup_step_deg: 2.0
+      warmup_step_deg: 4.0           # choice: the periodic state, not the recorded window

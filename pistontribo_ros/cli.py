@@ -55,7 +55,7 @@ def _parser():
     r.add_argument("--start-deg", type=float, help="window start, crank deg from firing TDC")
     r.add_argument("--end-deg", type=float, help="window end, crank deg")
     r.add_argument("--step-deg", type=float, help="crank step, deg")
-    r.add_argument("--mesh", help="lubrication mesh per side, NXxNY (axial x circumferential), e.g. 450x45")
+    r.add_argument("--mesh", help="lubrication mesh per side, NXxNY (axial x circumferential), e.g. 225x23 (default: the config's solver.mesh_nx x mesh_ny)")
     r.add_argument("--gas", default=None,
                    help="'model' (config), a bench CSV (crank_angle_deg,pressure_Pa) or an MCAP bag of "
                         "/bench/cylinder_pressure + /bench/crank, replayed by bench_replay_node")
@@ -64,7 +64,7 @@ def _parser():
     r.add_argument("--full-precision", action="store_true", help="also publish float64 fields (*_f64)")
     r.add_argument("--field-every", type=int, default=1, help="publish fields every N converged steps")
     r.add_argument("--exchange-timeout", type=float, default=30.0,
-                   help="s without a reaction before the trial is resent (default 30, at 450x45; "
+                   help="s without a reaction before the trial is resent (default 30, at up to 450x45; "
                         "scaled with the mesh node count above it)")
     r.add_argument("--timeout", type=float, default=0.0, help="stop the run after this wall time, s (0: none)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -220,7 +220,7 @@ def execute(plan) -> int:
     os.environ.update({k: v for k, v in env.items() if k.startswith(("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_"))})
     logs = os.path.join(out, "logs")
     common = ["use_sim_time:=true"]
-    # timeouts grow with the mesh (a solve's cost does): x1 at the default 450x45, x16 at 1800x180
+    # timeouts grow with the mesh (a solve's cost does): x1 up to 450x45, x16 at 1800x180
     scale = max(1.0, plan["cfg"].solver.mesh_nx * plan["cfg"].solver.mesh_ny / (450.0 * 45.0))
     cosim = [f"cosim_module:={args.cosim_module}"]
     specs = [("recorder", _node_cmd("recorder_node", params, common + [f"bag_path:={plan['bag']}"]))]
@@ -385,7 +385,8 @@ def _summary(plan, prog, rc, reason, procs):
         print(f"  last converged step {prog['step']}; logs in {os.path.join(plan['out'], 'logs')}",
               file=sys.stderr)
     if math.isfinite(prog["film"]):
-        print(f"minimum film over the window: {prog['film'] * 1e6:.3f} um")
+        note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if prog["film"] < 0 else ""
+        print(f"minimum film over the window: {prog['film'] * 1e6:.3f} um{note}")
     w = prog.get("warmup")
     if w and not w.get("disabled"):
         print(f"warm-up: {w.get('cycles')} cycles, converged={w.get('converged')}, last change "

@@ -57,7 +57,7 @@ def _yaml_with(tmp_path, old, new):
     ("radial_clearance_m: 5.75e-5", "radial_clearance_m: -5.75e-5", "piston.radial_clearance_m", "must be positive"),
     ("radial_clearance_m: 5.75e-5", "radial_clearance_m: .nan", "piston.radial_clearance_m", "finite"),
     ("mass_kg: 0.25", "mass_kg: heavy", "piston.mass_kg", "must be a number"),
-    ("mesh_nx: 450", "mesh_nx: 45.5", "solver.mesh_nx", "integer"),
+    ("mesh_nx: 225", "mesh_nx: 45.5", "solver.mesh_nx", "integer"),
     ("model: floating", "model: glued", "rings.model", "one of floating, lumped"),
     ("piezoviscous: true", "piezoviscous: 1", "lubricant.piezoviscous", "true or false"),
     ("      speed_rpm: 18000.0", "      speed_rps: 300.0\n      speed_rpm: 18000.0", "engine.speed_rps", "unknown"),

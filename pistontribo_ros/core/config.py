@@ -158,8 +158,8 @@ class GasParams:
 
 @dataclass(frozen=True)
 class SolverParams:
-    mesh_nx: int = _f(450, 8, 10000, unit="", doc="axial nodes per side")
-    mesh_ny: int = _f(45, 4, 2000, unit="", doc="circumferential nodes per side")
+    mesh_nx: int = _f(225, 8, 10000, unit="", doc="axial nodes per side")
+    mesh_ny: int = _f(23, 4, 2000, unit="", doc="circumferential nodes per side")
     pressure_tol: float = _f(1e-3, 0.0, 0.5, lo_open=True, unit="", doc="eq. 24 relative pressure change")
     residual_tol: float = _f(1e-2, 0.0, 0.5, lo_open=True, unit="",
                              doc="scaled Reynolds residual and relative ring load-balance error")
@@ -187,7 +187,7 @@ class SimulationParams:
     warmup_tol_m: float = _f(0.1e-6, 0.0, 1e-3, lo_open=True, unit="m", doc="cycle-to-cycle change of e_t, e_b")
     warmup_mesh_nx: int = _f(120, 8, 10000, unit="")
     warmup_mesh_ny: int = _f(12, 4, 2000, unit="")
-    warmup_step_deg: float = _f(2.0, 0.0, 90.0, lo_open=True, unit="deg")
+    warmup_step_deg: float = _f(4.0, 0.0, 90.0, lo_open=True, unit="deg")
 
     @property
     def start_rad(self) -> float:

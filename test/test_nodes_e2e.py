@@ -80,7 +80,7 @@ def test_dds_run_with_periodic_warm_up(ros_env, tmp_path):
     cfg = tmp_path / "warm.yaml"
     text = open(bagio.__file__.replace("pistontribo_ros/tools/bagio.py", "config/f1_v10.yaml")).read()
     text = (text.replace("warmup_mesh_nx: 120", "warmup_mesh_nx: 40").replace("warmup_mesh_ny: 12", "warmup_mesh_ny: 6")
-            .replace("warmup_step_deg: 2.0", "warmup_step_deg: 8.0").replace("warmup_max_cycles: 8", "warmup_max_cycles: 2"))
+            .replace("warmup_step_deg: 4.0", "warmup_step_deg: 8.0").replace("warmup_max_cycles: 8", "warmup_max_cycles: 2"))
     cfg.write_text(text)
     out = tmp_path / "run"
     _run(ros_env, out, "--config", str(cfg), "--start-deg", "-2", "--end-deg", "0", timeout=900)

@@ -252,6 +252,9 @@ def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, 
     return CoupledRun(stepper.records, reactions, trials, ok, msg, stepper.state, outcomes)
 
 
+WARMUP_START_DEG = -60.0  # crank angle (from firing TDC, mod 720) where the warm-up's still piston starts
+
+
 @dataclass(frozen=True)
 class WarmupResult:
     """How the periodic warm-up converged."""
@@ -282,6 +285,18 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
     if abs(round(720.0 / sim.warmup_step_deg) * sim.warmup_step_deg - 720.0) > 1e-9:
         raise SolverInputError("simulation.warmup_step_deg: must divide 720 deg")
     state = None
+    # A centred, still piston is a poor initial state near firing TDC (the top ring's first,
+    # steady solve then has no squeeze film to carry the gas load): the warm-up starts at
+    # WARMUP_START_DEG (mod 720) at or before the window start, mid-compression, and runs up to
+    # the window start before its whole cycles.
+    lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
+    if lead > 1e-9 and sim.warmup_max_cycles > 0:
+        n = max(1, math.ceil(lead / step - 1e-9))
+        run = run_in_process(cfg, start_rad=start - lead, end_rad=start, step_rad=lead / n, mesh=mesh,
+                             gas_pressure=gas_pressure)
+        if not run.success:
+            raise SolverInputError(f"warm-up lead-in from {math.degrees(start - lead):.1f} deg: {run.message}")
+        state = replace(run.final, step=0, time_s=0.0, theta_rad=start)
     changes = []
     converged = False
     for cycle in range(1, sim.warmup_max_cycles + 1):

@@ -47,6 +47,13 @@
     rings:
       model: floating                # floating: ring load balanced by its tension + gas behind it;
                                      # lumped: the paper's whole-side reaction on the piston
+      lands_vented: false            # false (the paper's domain): one continuous, fully flooded
+                                     # film over the side; the closed land between the rings then
+                                     # builds ~2-3 MPa near TDC and maximum combustion, counted in
+                                     # the skirt-side reaction. true: lands and grooves held at
+                                     # ambient pressure, three separate contacts (physically closer,
+                                     # but each solve takes 10-15 Newton iterations instead of 1-3:
+                                     # the ring's offset step overshoots at the land/face step)
       compression:
         centre_from_bottom_m: 0.0295 # choice: top ring 3.5 mm below the top of p_l
         width_m: 0.001               # refs: narrow race rings, 1.0 mm pack (Tomanik & Ferrarese)

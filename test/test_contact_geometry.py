@@ -106,3 +106,17 @@ def test_touching_skirt_is_carried_by_asperities(cfg):
 def test_too_coarse_for_rings(cfg):
     with pytest.raises(SolverInputError, match="refine mesh_nx"):
         PistonContact(cfg, "major", (20, 8))
+
+
+def test_vented_lands_carry_no_pressure(cfg):
+    """With rings.lands_vented the lands and grooves stay at ambient pressure and the three
+    contacts are separate; without it (default, the paper's domain) a closed land between the
+    rings pressurises."""
+    st = PistonState(0.0, math.radians(11.0), -9.6, 20e-6, 5e-6, 0.0, 0.0, 12e6)
+    pc = PistonContact(cfg.replace(**{"rings.lands_vented": True}), "major", (120, 12))
+    res = pc.solve(st)
+    assert res.success
+    lands = ~(pc.masks["skirt"] | pc.masks["oil_ring"] | pc.masks["compression_ring"])
+    assert lands.any() and np.all(res.pressure_Pa[lands] == 0.0)
+    closed = PistonContact(cfg, "major", (120, 12)).solve(st)
+    assert closed.pressure_Pa[lands].max() > 1e5

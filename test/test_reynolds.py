@@ -230,3 +230,27 @@ def test_bad_input_errors_name_the_argument():
         pos = [args.pop(k) for k in ("h_rigid_m", "dx_m", "dy_m", "u_m_s", "lubricant")]
         with pytest.raises(SolverInputError, match=name):
             solve_reynolds(*pos, **args)
+
+
+def test_ambient_mask_splits_the_domain_exactly():
+    """Vented rows (ambient_mask) act as an edge: two sliders separated by a vented band solve,
+    node for node, like each slider alone with p = ambient on its cut edge."""
+    n1, gap, n2, ny = 41, 5, 31, 9
+    x1 = np.linspace(0.0, L, n1)
+    h1 = HO * (K - (K - 1) * x1 / L)
+    h2 = HO * (1.5 - 0.5 * np.linspace(0.0, 1.0, n2))
+    h = np.concatenate([h1, np.full(gap, 100e-6), h2])
+    dx, dy = x1[1] - x1[0], 2e-3
+    vent = np.zeros((h.size, ny), dtype=bool)
+    vent[n1:n1 + gap] = True
+    whole = solve_reynolds(np.repeat(h[:, None], ny, axis=1), dx, dy, U / 2, ISO, tol=1e-10, ambient_mask=vent)
+    assert whole.success, whole.message
+    assert np.all(whole.p_Pa[vent] == 0.0)
+    # alone: the first slider's domain ends on the first vented row (p = ambient there); its
+    # upwind Couette stencil (u > 0) looks back into the slider only, so the match is exact.
+    # (The second slider's first nodes see the vent's film through that stencil: not compared.)
+    a = solve_reynolds(np.repeat(np.append(h1, 100e-6)[:, None], ny, axis=1), dx, dy, U / 2, ISO, tol=1e-10)
+    assert np.max(np.abs(whole.p_Pa[:n1] - a.p_Pa[:n1])) <= 1e-6 * a.p_Pa.max()
+    assert whole.p_Pa[n1 + gap:].max() > 0.1 * a.p_Pa.max()  # the second slider carries load
+    with pytest.raises(SolverInputError, match="ambient_mask"):
+        solve_reynolds(np.repeat(h[:, None], ny, axis=1), dx, dy, U / 2, ISO, ambient_mask=vent[:, :3])

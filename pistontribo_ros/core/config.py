@@ -101,6 +101,7 @@ def _oil_ring_defaults():
 @dataclass(frozen=True)
 class RingPackParams:
     model: str = _f("floating", choices=("floating", "lumped"), doc="floating: rings balanced in groove; lumped: paper")
+    lands_vented: bool = _f(False, doc="lands and grooves held at ambient pressure (no continuous film there)")
     compression: RingParams = field(default_factory=RingParams)
     oil_control: RingParams = field(default_factory=_oil_ring_defaults)
 

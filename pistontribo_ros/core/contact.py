@@ -11,7 +11,9 @@ edges (the seed's Reynolds condition).  The rigid film of side ``s`` (+1 major, 
              + d_t ((x - L_b + L_r)/L_r)^2 for x > L_b - L_r  top relief (80 um)
         O(psi) = ovality (1 - cos 2 psi) / 2             oval piston
         e(x) = e_b + (e_t - e_b) x / p_l                 (seed eq. 11-12, 16)
-    lands and grooves:      h = C + land_recess
+    lands and grooves:      h = C + land_recess; with ``rings.lands_vented`` (off by default) held at
+                            p = ambient (no continuous film in that gap): skirt, oil-control
+                            ring and compression ring are then separate contacts
     ring k face:            h = c_k + crown_k ((x - x_k) / (w_k / 2))^2                       (C2)
 
 The rings float radially in their grooves, so their films do not follow e(x); the ring's
@@ -174,6 +176,11 @@ class PistonContact:
             self._h_skirt_static[rows, :] = prof[:, None]
             self.masks[name] = np.repeat(rows[:, None], g.ny, axis=1)
             self._ring_profiles.append((name, ring, rows))
+        rings_rows = np.zeros(g.nx, dtype=bool)
+        for _name, _ring, rows in self._ring_profiles:
+            rings_rows |= rows
+        vent_rows = ~skirt_rows & ~rings_rows
+        self.vent = (np.repeat(vent_rows[:, None], g.ny, axis=1) if self.cfg.rings.lands_vented else None)
         self._cos = np.cos(g.psi_rad)
         self._face_area = {name: ring.width_m * self.R * self.cfg.skirt.arc_rad for name, ring, _ in self._ring_profiles}
 
@@ -224,7 +231,7 @@ class PistonContact:
                              elastic=self.elastic, p_init_Pa=self._p_prev_solve, floating=floating,
                              tol=sp.pressure_tol, residual_tol=sp.residual_tol, max_iter=sp.max_iterations,
                              ein_radius=sp.ein_radius,
-                             ambient_Pa=sp.ambient_pressure_Pa, **kw)
+                             ambient_Pa=sp.ambient_pressure_Pa, ambient_mask=self.vent, **kw)
         self._p_prev_solve = res.p_Pa
         self._offsets = [float(o) for o in res.offsets_m]
         out = self._reduce(state, res, time.perf_counter() - t0, gap)

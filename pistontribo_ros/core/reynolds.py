@@ -5,7 +5,8 @@ Public API
 ----------
 ``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
 dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
-ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, residual_tol=None) -> ReynoldsResult``
+ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, residual_tol=None, ambient_mask=None)
+-> ReynoldsResult``
 
 * ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
   y = circumferential (index j, ``dy_m``).  The full film is
@@ -21,8 +22,9 @@ ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, residual_tol=None) -> Reynol
   offset_init_m=0.0)``.  Each region's film receives an extra uniform offset c_k (m, positive
   opens the gap) solved together with the pressure so that ``sum_{mask} p dA = target_load_N``
   (how a ring floats in its groove).  Masks must not overlap.
-* Boundary: ``p = ambient_Pa`` on all four edges; cavitation pressure ``cavitation_Pa``
-  (default ``ambient_Pa``).
+* Boundary: ``p = ambient_Pa`` on all four edges and on the nodes of ``ambient_mask``
+  (optional bool (nx, ny): vented regions such as ring lands and grooves); cavitation pressure
+  ``cavitation_Pa`` (default ``ambient_Pa``).
 * Convergence: ``tol`` bounds the eq. 24 relative pressure change of the last Newton step
   (max-norm, relative to max(p - p_cav)); ``residual_tol`` (default: ``tol``) bounds the
   scaled complementarity residual and the relative load error of every floating region.  ``max_iter`` caps the Newton iterations;
@@ -838,7 +840,7 @@ def _trap_weights(nx, ny, dx, dy):
 def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
-                   mg_cycles=None, ein_far=None, residual_tol=None) -> ReynoldsResult:
+                   mg_cycles=None, ein_far=None, residual_tol=None, ambient_mask=None) -> ReynoldsResult:
     """Solve the Reynolds equation with cavitation; see the module docstring for the API."""
     h_r = _field("h_rigid_m", h_rigid_m)
     nx, ny = h_r.shape
@@ -884,6 +886,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     regions = list(floating)
     masks = []
     taken = np.zeros((nx, ny), dtype=bool)
+    if ambient_mask is not None:
+        vent = np.asarray(ambient_mask)
+        if vent.shape != (nx, ny) or vent.dtype != bool:
+            raise SolverInputError(f"ambient_mask: must be a bool array of shape {(nx, ny)}")
+        taken |= vent
     for k, reg in enumerate(regions):
         if not isinstance(reg, FloatingRegion):
             raise SolverInputError(f"floating[{k}]: must be a FloatingRegion")
@@ -893,7 +900,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if not m[1:-1, 1:-1].any():
             raise SolverInputError(f"floating[{k}].mask: covers no interior node")
         if np.any(taken & m):
-            raise SolverInputError(f"floating[{k}].mask: overlaps another region")
+            raise SolverInputError(f"floating[{k}].mask: overlaps another region or the ambient_mask")
         taken |= m
         _finite_scalar(f"floating[{k}].target_load_N", reg.target_load_N)
         _finite_scalar(f"floating[{k}].offset_init_m", reg.offset_init_m)
@@ -921,6 +928,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     area = _trap_weights(nx, ny, dx, dy)
     interior = np.zeros((ny, nx), dtype=bool)
     interior[1:-1, 1:-1] = True
+    if ambient_mask is not None:
+        interior &= ~np.ascontiguousarray(vent.T)
+        p[~interior] = amb
     boundary = ~interior
     gp_fixed = None
     if dtinv:
@@ -963,6 +973,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     S = np.zeros((ny, nx))
     spec_buf = np.zeros((ny, nx), dtype=bool)
     nit = 0
+    loads = np.zeros(len(regions))
+    res_norm = math.inf
     for it in range(max_iter + 1):
         # ----- state at the current iterate
         if not rigid:

@@ -276,31 +276,28 @@ class WarmupResult:
 
 def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cycle=None) -> WarmupResult:
     """Run whole 720-deg cycles in-process on the coarse warm-up mesh, from a centred still piston
-    at the window start, until e_t and e_b change by less than ``simulation.warmup_tol_m`` from one
-    cycle to the next; returns the periodic state at the window start angle."""
+    at WARMUP_START_DEG (mod 720, at or before the window start), until e_t and e_b change by less
+    than ``simulation.warmup_tol_m`` from one cycle to the next; returns the periodic state carried
+    on to the window start angle."""
     sim = cfg.simulation
     start = sim.start_rad if start_rad is None else float(start_rad)
     mesh = mesh or (sim.warmup_mesh_nx, sim.warmup_mesh_ny)
     step = math.radians(sim.warmup_step_deg)
     if abs(round(720.0 / sim.warmup_step_deg) * sim.warmup_step_deg - 720.0) > 1e-9:
         raise SolverInputError("simulation.warmup_step_deg: must divide 720 deg")
-    state = None
-    # A centred, still piston is a poor initial state near firing TDC (the top ring's first,
-    # steady solve then has no squeeze film to carry the gas load): the warm-up starts at
-    # WARMUP_START_DEG (mod 720) at or before the window start, mid-compression, and runs up to
-    # the window start before its whole cycles.
+    # The cycles start at WARMUP_START_DEG (mod 720) at or before the window start - mid-
+    # compression, from a centred still piston - and the periodic state is then carried on to
+    # the window start.  Near firing TDC a still piston is a poor initial state (the top ring's
+    # first, steady solve has no squeeze film to carry the gas load) and a cycle's first step,
+    # which builds the eq. 22 Jacobian afresh, may not converge there.
     lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
-    if lead > 1e-9 and sim.warmup_max_cycles > 0:
-        n = max(1, math.ceil(lead / step - 1e-9))
-        run = run_in_process(cfg, start_rad=start - lead, end_rad=start, step_rad=lead / n, mesh=mesh,
-                             gas_pressure=gas_pressure)
-        if not run.success:
-            raise SolverInputError(f"warm-up lead-in from {math.degrees(start - lead):.1f} deg: {run.message}")
-        state = replace(run.final, step=0, time_s=0.0, theta_rad=start)
+    ref = start - lead
+    state = None
     changes = []
     converged = False
+    cycle = 0
     for cycle in range(1, sim.warmup_max_cycles + 1):
-        run = run_in_process(cfg, start_rad=start, end_rad=start + 4 * math.pi, step_rad=step, mesh=mesh,
+        run = run_in_process(cfg, start_rad=ref, end_rad=ref + 4 * math.pi, step_rad=step, mesh=mesh,
                              initial=state, gas_pressure=gas_pressure)
         if not run.success:
             raise SolverInputError(f"warm-up cycle {cycle}: {run.message}")
@@ -316,9 +313,16 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
         elif on_cycle is not None:
             on_cycle(cycle, float("nan"))
         state = new
-    cycles = cycle if sim.warmup_max_cycles > 0 else 0
     if state is None:
         state = PistonDynamics(cfg, gas_pressure).initial(start)
+    elif lead > 1e-9:
+        n = max(1, math.ceil(lead / step - 1e-9))
+        run = run_in_process(cfg, start_rad=ref, end_rad=start, step_rad=lead / n, mesh=mesh,
+                             initial=state, gas_pressure=gas_pressure)
+        if not run.success:
+            raise SolverInputError(f"warm-up lead-in from {math.degrees(ref):.1f} deg: {run.message}")
+        state = run.final
     state = replace(state, step=0, time_s=0.0, theta_rad=start)
+    cycles = cycle
     return WarmupResult(converged, cycles, tuple(changes), sim.warmup_tol_m, state, tuple(mesh),
                         sim.warmup_step_deg)

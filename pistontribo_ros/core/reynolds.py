@@ -340,12 +340,13 @@ def _faces(rho, h, eta, Axf, Ayf):
         for i in range(nx - 1):
             a1 = rho[j, i] * h[j, i] ** 3 / (12.0 * eta[j, i])
             a2 = rho[j, i + 1] * h[j, i + 1] ** 3 / (12.0 * eta[j, i + 1])
-            Axf[j, i] = 2.0 * a1 * a2 / (a1 + a2)
+            # a1 + a2 = 0 only where the viscosity overflowed (eta = inf): a closed face
+            Axf[j, i] = 2.0 * a1 * a2 / (a1 + a2) if a1 + a2 > 0.0 else 0.0
         if j < ny - 1:
             for i in range(nx):
                 a1 = rho[j, i] * h[j, i] ** 3 / (12.0 * eta[j, i])
                 a2 = rho[j + 1, i] * h[j + 1, i] ** 3 / (12.0 * eta[j + 1, i])
-                Ayf[j, i] = 2.0 * a1 * a2 / (a1 + a2)
+                Ayf[j, i] = 2.0 * a1 * a2 / (a1 + a2) if a1 + a2 > 0.0 else 0.0
 
 
 @njit(cache=True)

@@ -47,8 +47,9 @@ composite roughness sigma the asperities carry load by Greenwood & Tripp (1970),
     p_a = K E' F_5/2(h / sigma),  K = (8 sqrt(2) / 15) pi (eta beta sigma)^2 sqrt(sigma / beta),
     F_5/2(l) = 4.4086e-5 (4 - l)^6.804 for l < 4, else 0            (Hu et al. 1994 fit),
 
-on the skirt rows only (the floating rings balance their own load; their films stay above
-2 sigma through the default window), evaluated on the solved film h (rigid + deflection; where
+on the skirt rows only (the floating rings balance their own load with the film alone; at the
+paper mesh the top ring's film reaches ~1 sigma near TDC, where Greenwood-Tripp would add ~1 MPa
+against its ~110 MPa EHL peak: left out), evaluated on the solved film h (rigid + deflection; where
 the rigid film would close, the Reynolds equation sees ``asperity.film_floor_m`` and p_a uses the
 unfloored gap, so a penetration is resisted stiffly).  The asperity deflection is not fed back to
 the film.  Boundary friction mu_b p_a opposes the sliding.  p_a enters ``asperity_load_N``,

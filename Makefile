@@ -22,6 +22,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(BIN)/python -m pistontribo_ros.tools.precompile
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -129,7 +129,9 @@
       step_deg: 1.0
       warmup: true                   # bring the piston to its periodic state first
       warmup_max_cycles: 8
-      warmup_tol_m: 1.0e-7           # cycle-to-cycle change of e_t, e_b below 0.1 um
+      warmup_tol_m: 5.0e-7           # cycle-to-cycle change of e_t, e_b below 0.5 um (choice: 0.5 %
+                                     # of e ~ 100 um; 2 cycles at the default, the next one
+                                     # changes e by 0.004 um)
       warmup_mesh_nx: 120
       warmup_mesh_ny: 12
       warmup_step_deg: 4.0           # choice: the periodic state, not the recorded window

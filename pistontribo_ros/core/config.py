@@ -185,7 +185,7 @@ class SimulationParams:
     step_deg: float = _f(1.0, 0.0, 90.0, lo_open=True, unit="deg")
     warmup: bool = _f(True)
     warmup_max_cycles: int = _f(8, 0, 1000, unit="")
-    warmup_tol_m: float = _f(0.1e-6, 0.0, 1e-3, lo_open=True, unit="m", doc="cycle-to-cycle change of e_t, e_b")
+    warmup_tol_m: float = _f(0.5e-6, 0.0, 1e-3, lo_open=True, unit="m", doc="cycle-to-cycle change of e_t, e_b")
     warmup_mesh_nx: int = _f(120, 8, 10000, unit="")
     warmup_mesh_ny: int = _f(12, 4, 2000, unit="")
     warmup_step_deg: float = _f(4.0, 0.0, 90.0, lo_open=True, unit="deg")

@@ -270,7 +270,8 @@ class PistonContact:
         dpdx = np.gradient(p_h, g.dx_m, axis=0)
         tau = res.eta * U / h - 0.5 * h * dpdx
         # asperity pressure on the unfloored gap (rigid + deflection) and its boundary friction
-        p_a = self.asperity_pressure((res.h_m if gap is None else gap + res.deflection_m))
+        solid_gap = res.h_m if gap is None else gap + res.deflection_m  # unfloored where rigid film closed
+        p_a = self.asperity_pressure(solid_gap)
         if self.asperity and U != 0.0:
             tau = tau + self.cfg.asperity.boundary_friction_coefficient * p_a * math.copysign(1.0, U)
         p = p_h + p_a
@@ -298,7 +299,7 @@ class PistonContact:
         summ["oil_ring_offset_m"], summ["compression_ring_offset_m"] = self._offsets
         summ["friction_power_W"] = float(-friction * state.x_dot_m_s)
         if gap is not None and self.asperity:
-            gmin = float(np.min((gap + res.deflection_m)[self._skirt_rows]))
+            gmin = float(np.min(solid_gap[self._skirt_rows]))
             summ["skirt_min_film_m"] = min(summ["skirt_min_film_m"], gmin)  # a closed gap reads <= 0
         summ["min_film_m"] = min(float(np.min(h)), summ["skirt_min_film_m"])
         reaction = SideReaction(

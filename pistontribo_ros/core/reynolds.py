@@ -947,6 +947,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_front_extend = _front_extend if par else _front_extend_s
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
+    k_residual_op = _residual_op if par else _residual_op_s
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     w_buf = np.zeros((nx, ny))
@@ -1058,7 +1059,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             fixed = fixed & ~(spec_buf & interior)
         dpA = np.where(fixed & interior, pcav - p, 0.0)
         if np.any(dpA):
-            (_residual_op if par else _residual_op_s)(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
+            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
         else:
             np.negative(F, out=rhs)
         rhs[fixed] = 0.0

@@ -5,7 +5,8 @@ Public API
 ----------
 ``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
 dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
-ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, residual_tol=None, ambient_mask=None)
+ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, ein_far=None, residual_tol=None,
+ambient_mask=None)
 -> ReynoldsResult``
 
 * ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
@@ -56,7 +57,15 @@ Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998
 squeeze terms with respect to density and - for elastic surfaces - the near-field influence of
 pressure on deflection within ``ein_radius`` nodes along the x-line; the far-field deflection
 (and the y-neighbour influence, weaker by the grid anisotropy) converges through the outer
-iteration, where w is re-evaluated by FFT.  The linear system is solved by a multigrid with
+iteration, where w is re-evaluated by FFT.  The Newton system with the full influence is solved
+by GMRES preconditioned with the EIN multigrid.  ``ein_far`` (default ``None``, adaptive) is the
+weight of the rest of the pressurised window's self-deflection lumped on the diagonal: the
+adaptive default starts with the near field alone - in a conformal, soft (piston skirt / ring)
+contact the far-field deflection is a global coupling that a lumped diagonal misrepresents
+(GMRES stagnated at a residual ratio ~0.45 in 20 iterations with weight 0.5, and converges to
+1e-3 in ~15 without it) - and switches to the weight 0.5 from the first GMRES solve that
+ends above ten times its tolerance (hard, piezoviscous EHL: the near-field-only
+preconditioner stagnates at the pressure spike).  The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
@@ -78,7 +87,8 @@ from .elastic import ElasticInfluence
 from .errors import SolverInputError
 from .lubricant import Lubricant
 
-_EIN_FAR = 0.5
+_EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
+_EIN_STALL = 10.0  # GMRES ending above _EIN_STALL x its tolerance counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
@@ -652,7 +662,8 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     """Right-preconditioned GMRES for the full-influence Newton system.
 
     Operator: J v = J_EIN v + dF/dh . (w(v) - K_EIN * v): the banded EIN Jacobian plus the
-    far-field deflection through the FFT.  Preconditioner: one multigrid V-cycle of J_EIN."""
+    far-field deflection through the FFT.  Preconditioner: one multigrid V-cycle of J_EIN.
+    Returns (iterations, final relative residual estimate |g_k| / |b|)."""
     ny, nx = b.shape
     L0 = mg.fine
     tmp = np.zeros((ny, nx))
@@ -682,7 +693,7 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     x[...] = 0.0
     bn = float(np.linalg.norm(b))
     if bn == 0.0:
-        return 0
+        return 0, 0.0
     V = [b / bn]
     Z = []
     H = np.zeros((maxit + 1, maxit))
@@ -721,11 +732,11 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
             break
         V.append(w / nv)
     if k_used == 0:
-        return 0
+        return 0, 1.0
     y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
     for i in range(k_used):
         x += y[i] * Z[i]
-    return k_used
+    return k_used, abs(g[k_used]) / bn
 
 
 _WS = threading.local()
@@ -959,7 +970,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     rhs = np.zeros((ny, nx))
     e = np.zeros((ny, nx))
     zero_gp = np.zeros((ny, nx))
-    ein_far = float(_EIN_FAR if ein_far is None else ein_far)
+    # far-field lumping weight: None = adaptive (near field only, the lumped far field from
+    # the first stagnating GMRES solve on); a number fixes it
+    ein_auto = ein_far is None
+    ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
+    gm_stalls = 0
     if mg_cycles is None:
         mg_cycles = 8 if linear else 2
     mg_rtol = 1e-4 if linear else 0.05
@@ -1073,8 +1088,16 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 mg.solve(bvec, xvec, mg_rtol, mg_cycles)
         else:
             def lin_solve(bvec, xvec, _K=K):
-                _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol, gm_maxit, par)
+                nonlocal gm_stalls
+                _, ratio = _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol,
+                                   gm_maxit, par)
+                if ratio > _EIN_STALL * gm_rtol:
+                    gm_stalls += 1
         lin_solve(rhs, e)
+        if ein_auto and gm_stalls and ein_far == 0.0:
+            # the near-field-only preconditioner stagnated (hard EHL: piezoviscous spike):
+            # lump the far field on the diagonal from the next iteration on
+            ein_far = _EIN_FAR
         dp = e + dpA
         # ----- floating offsets: bordered system by Schur complement
         if regions:

@@ -16,7 +16,14 @@ semismooth-Newton cavitation rule: scipy.sparse.linalg.spsolve of the Newton sys
 iteration (elastic: full Newton with the dense direct-summation influence matrix in the
 Jacobian, numpy.linalg.solve) and the deflection by direct summation, run where it fits.
 
-Usage: python bench/solver.py [--quick] [--repeats N]
+Usage: python bench/solver.py [--quick] [--repeats N] [--mesh NXxNY ...] [--tol T] [--residual-tol R]
+                              [--kind rigid|elastic]
+
+``--tol`` / ``--residual-tol`` are the solver's eq. 24 pressure-change and residual criteria
+(default 1e-5 for both, the solver's default; the shipped config runs at 1e-3 / 1e-2).
+Columns: wall and CPU ms (median), Newton iterations, linear iterations (multigrid V-cycles
+when rigid, GMRES iterations when elastic), success, load, minimum film, peak pressure,
+traced peak memory of one solve, naive reference ms, speed ratio, relative load difference.
 """
 
 from __future__ import annotations
@@ -153,7 +160,7 @@ def timed(fn, repeats):
     return statistics.median(walls), statistics.median(cpus), out
 
 
-def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep):
+def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_tol=None):
     x, y, dx, dy = grid(nx, ny)
     lub = lub_iso if kind == "rigid" else lub_ehl
     el = None if kind == "rigid" else ElasticInfluence(nx, ny, dx, dy, Ep)
@@ -177,7 +184,7 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep):
     def step():
         sgn[0] = -sgn[0]
         h = hbase + sgn[0] * 20e-9 * np.cos(y / RP)[None, :]
-        return solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev)
+        return solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=tol, residual_tol=residual_tol)
 
     step()  # JIT / caches warm
     wall, cpu, res = timed(step, repeats)
@@ -185,12 +192,12 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep):
     step()
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    out = dict(wall=wall, cpu=cpu, nit=res.nit, ok=res.success, load=res.load_N, peak=peak,
+    out = dict(wall=wall, cpu=cpu, nit=res.nit, lin=res.nit_linear, ok=res.success, load=res.load_N, peak=peak,
                hmin=res.min_film_m, pmax=float(res.p_Pa.max()))
     if nx * ny <= NAIVE_MAX_NODES[kind]:
         h = hbase + 20e-9 * np.cos(y / RP)[None, :]
         t = time.perf_counter()
-        pn, nit_n = naive_solve(h, dx, dy, U, lub, Ep if kind != "rigid" else None, p0=p_prev)
+        pn, nit_n = naive_solve(h, dx, dy, U, lub, Ep if kind != "rigid" else None, p0=p_prev, tol=tol)
         out["naive"] = time.perf_counter() - t
         out["naive_nit"] = nit_n
         ref = solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=1e-7)
@@ -202,23 +209,33 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the two smallest meshes")
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--mesh", action="append", help="NXxNY (repeatable; default: the four bench meshes)")
+    ap.add_argument("--kind", action="append", choices=("rigid", "elastic"), help="repeatable; default both")
+    ap.add_argument("--tol", type=float, default=1e-5, help="eq. 24 pressure-change criterion")
+    ap.add_argument("--residual-tol", type=float, default=None, help="residual criterion (default: --tol)")
     args = ap.parse_args(argv)
     meshes = MESHES[:2] if args.quick else MESHES
+    if args.mesh:
+        try:
+            meshes = [tuple(int(v) for v in m.lower().split("x")) for m in args.mesh]
+        except ValueError:
+            ap.error(f"--mesh: expected NXxNY, got {args.mesh}")
     lub_iso = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=False, compressible=False)
     lub_ehl = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=True, compressible=True)
     Ep = ElasticParams().reduced_modulus_Pa
     print(f"# pistontribo_ros lubrication bench, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.2f} at start; median of {args.repeats} warm-started solves")
+          f"{os.getloadavg()[0]:.2f} at start; median of {args.repeats} warm-started solves; tol {args.tol:g}, "
+          f"residual_tol {args.tol if args.residual_tol is None else args.residual_tol:g}")
     rows = {}
-    for kind in ("rigid", "elastic"):
+    for kind in (args.kind or ("rigid", "elastic")):
         print(f"\n## {kind} ({'iso-viscous' if kind == 'rigid' else 'piezo-viscous + compressible, E=%.3g Pa' % Ep})")
-        print(f"{'mesh':>10} {'nodes':>7} {'wall ms':>9} {'cpu ms':>9} {'nit':>4} {'ok':>3} "
+        print(f"{'mesh':>10} {'nodes':>7} {'wall ms':>9} {'cpu ms':>9} {'nit':>4} {'lin':>4} {'ok':>3} "
               f"{'load N':>8} {'hmin um':>8} {'pmax MPa':>9} {'peak MB':>8} {'naive ms':>9} {'ratio':>7} {'dload':>8}")
         for nx, ny in meshes:
-            r = bench_case(nx, ny, kind, args.repeats, lub_iso, lub_ehl, Ep)
+            r = bench_case(nx, ny, kind, args.repeats, lub_iso, lub_ehl, Ep, args.tol, args.residual_tol)
             rows[(kind, nx * ny)] = r
             nv = r.get("naive")
-            print(f"{nx:>5}x{ny:<4} {nx * ny:>7} {1e3 * r['wall']:>9.1f} {1e3 * r['cpu']:>9.1f} {r['nit']:>4} "
+            print(f"{nx:>5}x{ny:<4} {nx * ny:>7} {1e3 * r['wall']:>9.1f} {1e3 * r['cpu']:>9.1f} {r['nit']:>4} {r['lin']:>4} "
                   f"{'y' if r['ok'] else 'N':>3} {r['load']:>8.1f} {1e6 * r['hmin']:>8.3f} {1e-6 * r['pmax']:>9.3f} "
                   f"{r['peak'] / 2**20:>8.1f} "
                   + (f"{1e3 * nv:>9.1f} {nv / r['wall']:>7.1f} {r['naive_dload']:>8.1e}" if nv else f"{'-':>9} {'-':>7} {'-':>8}"),

@@ -254,3 +254,29 @@ def test_ambient_mask_splits_the_domain_exactly():
     assert whole.p_Pa[n1 + gap:].max() > 0.1 * a.p_Pa.max()  # the second slider carries load
     with pytest.raises(SolverInputError, match="ambient_mask"):
         solve_reynolds(np.repeat(h[:, None], ny, axis=1), dx, dy, U / 2, ISO, ambient_mask=vent[:, :3])
+
+
+def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_contact():
+    """Soft conformal (skirt-like) contact, warm-started next-step solve: the adaptive EIN
+    preconditioner (near field only; the lumped far field only after a GMRES stagnation) must
+    give the same solution as the fixed lumping weight 0.5, in fewer Newton iterations (the
+    lumped diagonal misrepresents the global far-field coupling; measured 4 vs 6 here, 3 vs 8
+    at 225x23)."""
+    nx, ny = 113, 23
+    lx, rp, c, rx, u = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    h = 0.8e-6 + c * (1 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / (2 * rx)
+    lub = Lubricant(9.9e-3, 792.8, 0.6)
+    el = ElasticInfluence(nx, ny, dx, dy, 8.08e10)
+    base = solve_reynolds(h, dx, dy, u, lub, elastic=el, max_iter=200)
+    assert base.success, base.message
+    h2 = h + 20e-9 * np.cos(y / rp)[None, :]
+    auto = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa)
+    lumped = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, ein_far=0.5)
+    assert auto.success and lumped.success
+    # both converged to tol 1e-5 (eq. 24): the fields agree to a few times that
+    assert np.max(np.abs(auto.p_Pa - lumped.p_Pa)) <= 5e-5 * float(lumped.p_Pa.max())
+    assert auto.load_N == pytest.approx(lumped.load_N, rel=1e-5)
+    assert auto.nit < lumped.nit

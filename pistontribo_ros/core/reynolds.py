@@ -781,7 +781,9 @@ class ReynoldsResult:
     whole domain (eq. 21), ``region_loads_N`` the same over each floating mask;
     ``residual`` is the scaled complementarity residual max|min(p - p_cav, F/J_ii)| /
     max(p - p_cav) and ``pressure_change`` the eq. 24 max-norm relative change of the last
-    iteration.
+    iteration.  ``nit_linear`` counts the inner iterations of all Newton steps (multigrid
+    V-cycles when rigid, GMRES iterations when elastic, the floating-region solves included);
+    ``history`` holds (residual, pressure change, load error, nit_linear so far) per iteration.
     """
 
     success: bool
@@ -802,6 +804,7 @@ class ReynoldsResult:
     dx_m: float
     dy_m: float
     u_m_s: float
+    nit_linear: int = 0
     history: tuple = field(default=(), repr=False)
 
     def __repr__(self):  # compact, arrays summarised
@@ -975,6 +978,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     ein_auto = ein_far is None
     ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
     gm_stalls = 0
+    nit_linear = 0
     if mg_cycles is None:
         mg_cycles = 8 if linear else 2
     mg_rtol = 1e-4 if linear else 0.05
@@ -1043,7 +1047,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         res_norm = float(np.abs(phi).max()) / pscale
         loads = np.array([float(np.sum(p * area * m)) for m in masks])
         load_err = float(np.max(np.abs(loads - targets) / np.maximum(np.abs(targets), 1e-3))) if regions else 0.0
-        history.append((res_norm, pchange, load_err))
+        history.append((res_norm, pchange, load_err, nit_linear))
         if it > 0 and res_norm <= rtol_res and pchange <= tol and load_err <= rtol_res and hmin_raw > 0:
             success = True
             message = "converged"
@@ -1085,12 +1089,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         fixed_prev = fixed
         if rigid:
             def lin_solve(bvec, xvec):
-                mg.solve(bvec, xvec, mg_rtol, mg_cycles)
+                nonlocal nit_linear
+                nit_linear += mg.solve(bvec, xvec, mg_rtol, mg_cycles)[0]
         else:
             def lin_solve(bvec, xvec, _K=K):
-                nonlocal gm_stalls
-                _, ratio = _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol,
+                nonlocal gm_stalls, nit_linear
+                k, ratio = _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol,
                                    gm_maxit, par)
+                nit_linear += k
                 if ratio > _EIN_STALL * gm_rtol:
                     gm_stalls += 1
         lin_solve(rhs, e)
@@ -1147,10 +1153,13 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 dp = dp - dc[k] * Z[k]
         else:
             dc = np.zeros(0)
-        # ----- damping (elastic far field converges through this outer iteration)
+        # ----- damping (elastic far field converges through this outer iteration).  The first
+        # full step from a warm start is never taken as a sign of divergence: on a changed
+        # film its residual may exceed the start's (measured 5.5e-5 -> 9.4e-5 on the 900x90
+        # bench case) while the pressure change drops; halving there cost 2 Newton iterations.
         merit = res_norm + load_err
         if not linear:
-            if merit > prev_merit * 1.5:
+            if merit > prev_merit * 1.5 and it > 1:
                 omega = max(0.2, 0.5 * omega)
             elif merit < prev_merit:
                 omega = min(1.0, 1.25 * omega)
@@ -1183,7 +1192,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         eta=np.ascontiguousarray(eta.T), offsets_m=tuple(float(c) for c in offsets),
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
-        dx_m=dx, dy_m=dy, u_m_s=u, history=tuple(history),
+        dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),
     )
 
 

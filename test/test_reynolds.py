@@ -102,6 +102,17 @@ def test_reynolds_cavitation_boundary_of_parabolic_gap():
     assert res.residual <= 1e-5
 
 
+def test_linear_cavitating_newton_steps_are_exact_line_solves():
+    """Long bearing (one interior x-line): the multigrid's line solve is exact, so every Newton
+    system of the rigid iso-viscous problem takes one V-cycle - also when the active set repeats
+    (the masked operator must be rebuilt each iteration: with stale unmasked rows the
+    cavitated nodes drifted and 5 Newton steps took 12 V-cycles)."""
+    x = np.linspace(-2e-3, 2e-3, 201)
+    res = solve_reynolds(long_bearing(10e-6 + x ** 2 / (2 * 0.02)), x[1] - x[0], 1.0, 1.0, ISO, tol=1e-9)
+    assert res.success, res.message
+    assert res.nit_linear == res.nit
+
+
 # ----------------------------------------------------------------------------- EHL
 
 @pytest.fixture(scope="module")

@@ -1082,9 +1082,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             np.negative(F, out=rhs)
         rhs[fixed] = 0.0
+        # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
+        # smooths and computes residuals with the masked operator).  A linear problem
+        # (constant coefficients) keeps its factorisation when the active set is unchanged.
+        # (Keeping the coarse levels when only ~1 % of the nodes changed state was tried: the
+        # stale coarse operator took 8 V-cycles instead of 2-3 at 1800x180.)
+        k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
         same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
         if not (linear and same):
-            k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
             mg.setup()
         fixed_prev = fixed
         if rigid:

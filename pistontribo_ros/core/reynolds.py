@@ -63,9 +63,11 @@ weight of the rest of the pressurised window's self-deflection lumped on the dia
 adaptive default starts with the near field alone - in a conformal, soft (piston skirt / ring)
 contact the far-field deflection is a global coupling that a lumped diagonal misrepresents
 (GMRES stagnated at a residual ratio ~0.45 in 20 iterations with weight 0.5, and converges to
-1e-3 in ~15 without it) - and switches to the weight 0.5 from the first GMRES solve that
-ends above ten times its tolerance (hard, piezoviscous EHL: the near-field-only
-preconditioner stagnates at the pressure spike).  The EIN linear system is solved by a multigrid with
+1e-3 in ~15 without it) - and swaps the weight (0 <-> 0.5) after a GMRES solve that ends above
+100 times its tolerance, unless the other weight did worse when last tried (hard, piezoviscous
+EHL: the near-field-only preconditioner stagnates at the pressure spike; at 1800x180 the
+conformal case ends its first solve at ~0.03, which a swap at 10x the tolerance mistook for
+stagnation: 9 Newton iterations instead of 4).  The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
@@ -88,7 +90,7 @@ from .errors import SolverInputError
 from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
-_EIN_STALL = 10.0  # GMRES ending above _EIN_STALL x its tolerance counts as stagnation
+_EIN_STALL = 100.0  # GMRES ending above _EIN_STALL x its tolerance counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
@@ -977,7 +979,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     # the first stagnating GMRES solve on); a number fixes it
     ein_auto = ein_far is None
     ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
-    gm_stalls = 0
+    gm_ratio = 0.0
+    ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:
         mg_cycles = 8 if linear else 2
@@ -1098,17 +1101,21 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 nit_linear += mg.solve(bvec, xvec, mg_rtol, mg_cycles)[0]
         else:
             def lin_solve(bvec, xvec, _K=K):
-                nonlocal gm_stalls, nit_linear
+                nonlocal gm_ratio, nit_linear
                 k, ratio = _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol,
                                    gm_maxit, par)
                 nit_linear += k
-                if ratio > _EIN_STALL * gm_rtol:
-                    gm_stalls += 1
+                gm_ratio = ratio
         lin_solve(rhs, e)
-        if ein_auto and gm_stalls and ein_far == 0.0:
-            # the near-field-only preconditioner stagnated (hard EHL: piezoviscous spike):
-            # lump the far field on the diagonal from the next iteration on
-            ein_far = _EIN_FAR
+        if ein_auto and not rigid:
+            # a stagnating preconditioner (GMRES ending above _EIN_STALL x its tolerance) is
+            # swapped for the other lumping weight unless that one did worse when last tried:
+            # near field alone suits the conformal contacts, the lumped far field the hard,
+            # piezoviscous EHL spike
+            ein_ratio[ein_far] = gm_ratio
+            other = _EIN_FAR if ein_far == 0.0 else 0.0
+            if gm_ratio > _EIN_STALL * gm_rtol and ein_ratio.get(other, 0.0) < gm_ratio:
+                ein_far = other
         dp = e + dpA
         # ----- floating offsets: bordered system by Schur complement
         if regions:

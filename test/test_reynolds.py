@@ -291,3 +291,9 @@ def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_cont
     assert np.max(np.abs(auto.p_Pa - lumped.p_Pa)) <= 5e-5 * float(lumped.p_Pa.max())
     assert auto.load_N == pytest.approx(lumped.load_N, rel=1e-5)
     assert auto.nit < lumped.nit
+    # the convergence measure does not depend on the preconditioner: the residual of the same
+    # start state reads the same with either weight (scaled by the near-field diagonal it read
+    # ~10x larger, and the semismooth active-set rule changed with it)
+    near = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, ein_far=0.0, max_iter=1)
+    assert near.history[0][0] == pytest.approx(lumped.history[0][0], rel=1e-9)
+    assert auto.history[0][0] == pytest.approx(lumped.history[0][0], rel=1e-9)

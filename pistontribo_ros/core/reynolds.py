@@ -980,6 +980,12 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     ein_auto = ein_far is None
     ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
     gm_ratio = 0.0
+    # weight of node i in its own upwind Couette stencil (see _couette_weights)
+    wself = np.full(nx, (1.5 if u >= 0.0 else -1.5) / dx)
+    if u >= 0.0:
+        wself[:2] = 1.0 / dx
+    else:
+        wself[nx - 2:] = -1.0 / dx
     ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:
@@ -1042,10 +1048,19 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             ext_x = int(pz.sum(axis=1).max()) // 2
             ext_y = int(pz.sum(axis=0).max()) // 2
             K = K_near.copy()
-            K[r] += ein_far * (elastic.window_sum(ext_x, ext_y) - float(K_near.sum()))
+            lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
+            K[r] += ein_far * lump
         k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        # The semismooth rule and the residual measure scale F by the diagonal of the EIN
+        # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the
+        # preconditioner uses now: the convergence test (residual_tol) and the active set
+        # must not depend on the preconditioner (without it the near-field diagonal is ~10x
+        # smaller, so the same state measured ~10x worse).
+        diag_s = diag
+        if not rigid and ein_far != _EIN_FAR:
+            diag_s = diag + ((_EIN_FAR - ein_far) * lump) * (u * wself + dtinv) * rho * interior
         pscale = max(float(p.max()) - pcav, 1.0)
-        phi = np.minimum(p - pcav, F / diag)
+        phi = np.minimum(p - pcav, F / diag_s)
         phi[boundary] = 0.0
         res_norm = float(np.abs(phi).max()) / pscale
         loads = np.array([float(np.sum(p * area * m)) for m in masks])
@@ -1062,7 +1077,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             break
         nit += 1
         # ----- active set of the semismooth Newton step
-        fixed = boundary | ((p - pcav) < F / diag)
+        fixed = boundary | ((p - pcav) < F / diag_s)
         # Growth of the pressurised set: the pointwise active-set rule frees only the node
         # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
         # diverging gap may have to advance many nodes.  Near such a boundary

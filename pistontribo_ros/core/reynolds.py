@@ -90,6 +90,7 @@ from .errors import SolverInputError
 from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
+_EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
 _EIN_STALL = 100.0  # GMRES ending above _EIN_STALL x its tolerance counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
@@ -975,8 +976,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     rhs = np.zeros((ny, nx))
     e = np.zeros((ny, nx))
     zero_gp = np.zeros((ny, nx))
-    # far-field lumping weight: None = adaptive (near field only, the lumped far field from
-    # the first stagnating GMRES solve on); a number fixes it
+    # far-field lumping weight: None = adaptive (starts with the near field only and swaps
+    # 0 <-> _EIN_FAR after a stagnating GMRES solve, see below); a number fixes it
     ein_auto = ein_far is None
     ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
     gm_ratio = 0.0
@@ -1131,6 +1132,12 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             other = _EIN_FAR if ein_far == 0.0 else 0.0
             if gm_ratio > _EIN_STALL * gm_rtol and ein_ratio.get(other, 0.0) < gm_ratio:
                 ein_far = other
+            if it + 1 >= _EIN_NEWTON_STALL:
+                # Newton itself stalls (a cold steady start at 900x90 and finer oscillated at a
+                # pressure change ~0.04 for 100 iterations with the near field alone; the lumped
+                # diagonal converged it in 31): keep the lumped weight for the rest of the solve
+                ein_far = _EIN_FAR
+                ein_auto = False
         dp = e + dpA
         # ----- floating offsets: bordered system by Schur complement
         if regions:

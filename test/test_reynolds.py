@@ -297,3 +297,20 @@ def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_cont
     near = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, ein_far=0.0, max_iter=1)
     assert near.history[0][0] == pytest.approx(lumped.history[0][0], rel=1e-9)
     assert auto.history[0][0] == pytest.approx(lumped.history[0][0], rel=1e-9)
+
+
+@pytest.mark.parametrize("u", [1.3, -0.7])
+def test_couette_self_weights_are_the_diagonal_of_the_upwind_term(u):
+    # the residual diagonal rescaling of the adaptive EIN uses these self weights: they must
+    # be the diagonal of the Couette operator g -> u d(g)/dx that the residual applies
+    from pistontribo_ros.core.reynolds import _couette_self_weights, _source
+    nx, ny, dx = 9, 3, 0.25
+    w = np.empty(nx)
+    _couette_self_weights(nx, u, dx, w)
+    S = np.empty((ny, nx))
+    zero = np.zeros((ny, nx))
+    for i in range(1, nx - 1):
+        g = np.zeros((ny, nx))
+        g[:, i] = 1.0
+        _source(zero, g, zero, u, dx, 0.0, S)
+        assert S[1, i] == pytest.approx(u * w[i], rel=1e-14)

@@ -67,7 +67,10 @@ contact the far-field deflection is a global coupling that a lumped diagonal mis
 100 times its tolerance, unless the other weight did worse when last tried (hard, piezoviscous
 EHL: the near-field-only preconditioner stagnates at the pressure spike; at 1800x180 the
 conformal case ends its first solve at ~0.03, which a swap at 10x the tolerance mistook for
-stagnation: 9 Newton iterations instead of 4).  The EIN linear system is solved by a multigrid with
+stagnation: 9 Newton iterations instead of 4).  After 20 Newton iterations the adaptive mode
+keeps the lumped weight for the rest of the solve (a cold, steady start at 900x90 cycled at a
+pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
+the lumped weight).  The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
@@ -382,6 +385,19 @@ def _couette_weights(i, nx, u, dx, ms, ws):
     ms[0] = i + 1; ws[0] = 1.0 / dx
     ms[1] = i; ws[1] = -1.0 / dx
     return 2
+
+
+@njit(cache=True)
+def _couette_self_weights(nx, u, dx, out):
+    """out[i] = weight of node i in its own upwind d/dx stencil (from _couette_weights)."""
+    ms = np.empty(3, dtype=np.int64)
+    ws = np.empty(3)
+    for i in range(nx):
+        out[i] = 0.0
+        nm = _couette_weights(i, nx, u, dx, ms, ws)
+        for q in range(nm):
+            if ms[q] == i:
+                out[i] += ws[q]
 
 
 @njit(cache=True, parallel=True)
@@ -981,12 +997,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     ein_auto = ein_far is None
     ein_far = 0.0 if ein_auto else _finite_scalar("ein_far", ein_far, nonneg=True)
     gm_ratio = 0.0
-    # weight of node i in its own upwind Couette stencil (see _couette_weights)
-    wself = np.full(nx, (1.5 if u >= 0.0 else -1.5) / dx)
-    if u >= 0.0:
-        wself[:2] = 1.0 / dx
-    else:
-        wself[nx - 2:] = -1.0 / dx
+    # weight of node i in its own upwind Couette stencil (the diagonal of d/dx)
+    wself = np.empty(nx)
+    _couette_self_weights(nx, u, dx, wself)
     ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:

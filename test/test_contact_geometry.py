@@ -6,7 +6,7 @@ import pytest
 
 from pistontribo_ros.core.config import Config
 from pistontribo_ros.core.contact import PistonContact
-from pistontribo_ros.core.errors import SolverInputError
+from pistontribo_ros.core.errors import SolveInterrupted, SolverInputError
 from pistontribo_ros.core.state import PistonState
 
 
@@ -120,3 +120,13 @@ def test_vented_lands_carry_no_pressure(cfg):
     assert lands.any() and np.all(res.pressure_Pa[lands] == 0.0)
     closed = PistonContact(cfg, "major", (120, 12)).solve(st)
     assert closed.pressure_Pa[lands].max() > 1e5
+
+
+def test_should_stop_interrupts_a_solve_and_keeps_the_warm_start(cfg):
+    calls = []
+    pc = PistonContact(cfg, "major", (120, 12), should_stop=lambda: calls.append(1) or len(calls) > 1)
+    with pytest.raises(SolveInterrupted, match="major side: solve stopped on request"):
+        pc.solve(_state(e_t=20e-6, e_b=20e-6))
+    assert len(calls) == 2 and pc._p_prev_solve is None and pc._last is None
+    with pytest.raises(SolverInputError, match="should_stop"):
+        PistonContact(cfg, "major", (120, 12), should_stop=True)

@@ -105,6 +105,28 @@ def test_side_that_never_answers_stops_the_run_naming_it(ros_env, tmp_path):
     assert "no reaction from the major side for step 3 iteration 0 after 2 resends" in log, log[-2000:]
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_a_lubrication_node_in_the_middle_of_a_solve(ros_env, tmp_path, sig):
+    # rclpy's handler only shuts the context down; the solve polls it (a paper-mesh solve takes
+    # minutes: before, the node ignored SIGINT and SIGTERM until its solve ended)
+    env = fake_env(ros_env, FAKE_STALL="major:3:120")
+    procs = _suite(env, tmp_path)
+    log = tmp_path / "major.log"
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 60 and "fake stall" not in (log.read_text() if log.exists() else ""):
+            time.sleep(0.1)
+        assert "fake stall: major side, step 3" in log.read_text()
+        procs["major"].send_signal(sig)
+        t1 = time.time()
+        assert procs["major"].wait(timeout=20) == 0
+        assert time.time() - t1 < 5.0
+    finally:
+        stop_all(procs.values())
+    if sig == signal.SIGTERM:  # (SIGINT may instead raise KeyboardInterrupt in the solve: same exit)
+        assert "shutdown requested: solve of step 3 iteration 0 stopped" in log.read_text()
+
+
 def test_missing_side_at_startup_is_named(ros_env, tmp_path):
     procs = _suite(fake_env(ros_env), tmp_path, dyn_extra={"startup_timeout_s": 3.0}, sides=("major",))
     try:

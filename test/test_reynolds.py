@@ -192,6 +192,27 @@ def test_non_convergence_is_reported():
         res.success = True
 
 
+def test_callback_stops_the_solve_and_says_so():
+    h, dx, dy = small_case()
+    seen = []
+
+    def stop_after_two(nit, residual, pchange):
+        seen.append((nit, residual, pchange))
+        return nit >= 2
+
+    full = solve_reynolds(h, dx, dy, 1.0, ISO)
+    assert full.nit > 2 and not full.interrupted
+    res = solve_reynolds(h, dx, dy, 1.0, ISO, callback=stop_after_two)
+    assert res.interrupted and not res.success and res.nit == 2
+    assert "stopped by the callback after 2" in res.message
+    assert [n for n, _r, _c in seen] == [0, 1, 2] and seen[0][2] == math.inf
+    # a callback that never stops changes nothing
+    same = solve_reynolds(h, dx, dy, 1.0, ISO, callback=lambda *a: False)
+    assert np.array_equal(same.p_Pa, full.p_Pa) and same.success and not same.interrupted
+    with pytest.raises(SolverInputError, match="callback"):
+        solve_reynolds(h, dx, dy, 1.0, ISO, callback=3)
+
+
 def test_warm_start_and_rigid_is_zero_influence():
     h, dx, dy = small_case()
     cold = solve_reynolds(h, dx, dy, 1.0, ISO)

@@ -69,7 +69,7 @@ import numpy as np
 
 from .config import Config
 from .elastic import ElasticInfluence
-from .errors import SolverInputError
+from .errors import SolveInterrupted, SolverInputError
 from .lubricant import Lubricant
 from .reynolds import FloatingRegion, solve_reynolds
 from .state import PistonState, SideReaction, side_sign
@@ -123,7 +123,12 @@ class SideResult:
 class PistonContact:
     """Film geometry, ring floating and reactions of one thrust side, around ``solve_reynolds``."""
 
-    def __init__(self, cfg: Config, side: str, mesh=None):
+    def __init__(self, cfg: Config, side: str, mesh=None, should_stop=None):
+        """``should_stop``: optional no-argument callable, polled between Newton iterations; when
+        it returns True the solve raises :class:`~.errors.SolveInterrupted` (node shutdown)."""
+        if should_stop is not None and not callable(should_stop):
+            raise SolverInputError(f"should_stop: must be callable or None, got {type(should_stop).__name__}")
+        self.should_stop = should_stop
         self.cfg = cfg
         self.side = side
         self.sign = side_sign(side)
@@ -232,7 +237,12 @@ class PistonContact:
                              elastic=self.elastic, p_init_Pa=self._p_prev_solve, floating=floating,
                              tol=sp.pressure_tol, residual_tol=sp.residual_tol, max_iter=sp.max_iterations,
                              ein_radius=sp.ein_radius,
-                             ambient_Pa=sp.ambient_pressure_Pa, ambient_mask=self.vent, **kw)
+                             ambient_Pa=sp.ambient_pressure_Pa, ambient_mask=self.vent,
+                             callback=None if self.should_stop is None else (lambda *_: self.should_stop()),
+                             **kw)
+        if res.interrupted:
+            # nothing of the unfinished solve is kept: the warm start stays the last full solve
+            raise SolveInterrupted(f"{self.side} side: solve stopped on request after {res.nit} Newton iterations")
         self._p_prev_solve = res.p_Pa
         self._offsets = [float(o) for o in res.offsets_m]
         out = self._reduce(state, res, time.perf_counter() - t0, gap)

@@ -147,11 +147,13 @@ class SideOutcome:
 class SideSolver:
     """One thrust side's lubrication, answering trials and committing converged steps."""
 
-    def __init__(self, cfg: Config, side: str, mesh=None):
+    def __init__(self, cfg: Config, side: str, mesh=None, should_stop=None):
+        """``should_stop``: see :class:`~.contact.PistonContact` (a solve then raises
+        :class:`~.errors.SolveInterrupted`)."""
         from .contact import PistonContact  # the Reynolds kernel is only needed here
 
         self.side = side
-        self.contact = PistonContact(cfg, side, mesh)
+        self.contact = PistonContact(cfg, side, mesh, should_stop)
         self.grid = self.contact.grid.as_dict(self.contact.masks)
         self._last = None  # (step, iteration, SideResult, PistonState)
         self._committed_time = None

@@ -24,3 +24,7 @@ class ConvergenceError(PistonTriboError, RuntimeError):
 
 class SolverInputError(PistonTriboError, ValueError):
     """Arguments of a lubrication solve are inconsistent (shape, sign, NaN)."""
+
+
+class SolveInterrupted(PistonTriboError, RuntimeError):
+    """A solve was stopped on request (a node shutting down) before it finished."""

@@ -6,7 +6,7 @@ Public API
 ``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
 dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
 ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, ein_far=None, residual_tol=None,
-ambient_mask=None)
+ambient_mask=None, callback=None)
 -> ReynoldsResult``
 
 * ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
@@ -30,8 +30,11 @@ ambient_mask=None)
   (max-norm, relative to max(p - p_cav)); ``residual_tol`` (default: ``tol``) bounds the
   scaled complementarity residual and the relative load error of every floating region.  ``max_iter`` caps the Newton iterations;
   hitting it returns ``success=False`` with a message (never silently).
+* ``callback``: optional ``callback(nit, residual, pressure_change) -> bool``, called after
+  each Newton iteration's residual evaluation; a true return stops the solve at once with
+  ``success=False, interrupted=True`` (how a node stops a long solve on shutdown).
 
-Returns one frozen :class:`ReynoldsResult` (fields: success, message, nit, p_Pa, h_m,
+Returns one frozen :class:`ReynoldsResult` (fields: success, interrupted, message, nit, p_Pa, h_m,
 deflection_m, rho, eta, offsets_m, load_N, region_loads_N, residual, pressure_change,
 min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s).  ``shear_stress_liner(result,
 sliding_speed_m_s, dx_m)`` gives the liner shear stress field and ``friction_force_liner``
@@ -802,7 +805,8 @@ class ReynoldsResult:
     max(p - p_cav) and ``pressure_change`` the eq. 24 max-norm relative change of the last
     iteration.  ``nit_linear`` counts the inner iterations of all Newton steps (multigrid
     V-cycles when rigid, GMRES iterations when elastic, the floating-region solves included);
-    ``history`` holds (residual, pressure change, load error, nit_linear so far) per iteration.
+    ``history`` holds (residual, pressure change, load error, nit_linear so far) per iteration;
+    ``interrupted`` is True when the ``callback`` stopped the solve.
     """
 
     success: bool
@@ -825,6 +829,7 @@ class ReynoldsResult:
     u_m_s: float
     nit_linear: int = 0
     history: tuple = field(default=(), repr=False)
+    interrupted: bool = False
 
     def __repr__(self):  # compact, arrays summarised
         return (f"ReynoldsResult(success={self.success}, message={self.message!r}, nit={self.nit}, "
@@ -874,7 +879,8 @@ def _trap_weights(nx, ny, dx, dy):
 def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
-                   mg_cycles=None, ein_far=None, residual_tol=None, ambient_mask=None) -> ReynoldsResult:
+                   mg_cycles=None, ein_far=None, residual_tol=None, ambient_mask=None,
+                   callback=None) -> ReynoldsResult:
     """Solve the Reynolds equation with cavitation; see the module docstring for the API."""
     h_r = _field("h_rigid_m", h_rigid_m)
     nx, ny = h_r.shape
@@ -913,6 +919,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         raise SolverInputError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
     if isinstance(ein_radius, bool) or not isinstance(ein_radius, (int, np.integer)) or ein_radius < 0:
         raise SolverInputError(f"ein_radius: must be an integer >= 0, got {ein_radius!r}")
+    if callback is not None and not callable(callback):
+        raise SolverInputError(f"callback: must be callable or None, got {type(callback).__name__}")
     amb = _finite_scalar("ambient_Pa", ambient_Pa)
     pcav = amb if cavitation_Pa is None else _finite_scalar("cavitation_Pa", cavitation_Pa)
     if pcav > amb:
@@ -1010,6 +1018,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     history = []
     pchange = math.inf
     success = False
+    interrupted = False
     message = ""
     omega = 1.0
     prev_merit = math.inf
@@ -1083,6 +1092,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if it > 0 and res_norm <= rtol_res and pchange <= tol and load_err <= rtol_res and hmin_raw > 0:
             success = True
             message = "converged"
+            break
+        if callback is not None and callback(nit, res_norm, pchange):
+            interrupted = True
+            message = f"stopped by the callback after {nit} Newton iterations"
             break
         if it == max_iter:
             message = (f"iteration cap reached: max_iter={max_iter} Newton iterations without convergence "
@@ -1240,6 +1253,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
         dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),
+        interrupted=interrupted,
     )
 
 

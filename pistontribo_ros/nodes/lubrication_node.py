@@ -18,6 +18,9 @@ Protocol checks: a trial already answered (a resend) is answered again from the 
 logged; a stale trial (older step, or older iteration of the current step) is ignored with a
 warning; a trial of step n+1 that overtakes the converged state of step n (two topics, no
 ordering between them) is held until that state arrives.
+
+Shutdown: Ctrl-C / SIGTERM during a solve stops it within one Newton iteration (the solver
+polls the context); the unfinished solve publishes nothing and the node exits.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, String
 
 from .. import __version__, layouts
-from ..core.errors import PistonTriboError
+from ..core.errors import PistonTriboError, SolveInterrupted
 from . import _msgs as M
 from ._common import config_from_node, declare_core_params
 
@@ -72,7 +75,10 @@ class LubricationNode(Node):
         self._state_from_record = cosim.state_from_record
         mesh = (self.cfg.solver.mesh_nx, self.cfg.solver.mesh_ny)
         t0 = time.perf_counter()
-        self.solver = SideSolver(self.cfg, side, mesh)
+        # a solve polls the context between Newton iterations: rclpy's SIGINT/SIGTERM handler
+        # only shuts the context down, and a callback busy in a minutes-long solve would
+        # otherwise keep the node alive until the solve ends
+        self.solver = SideSolver(self.cfg, side, mesh, should_stop=lambda: not self.context.ok())
         self.get_logger().info(f"{side} side: mesh {mesh[0]}x{mesh[1]} ready in {time.perf_counter() - t0:.2f} s")
 
         t = lambda leaf: layouts.side_topic(side, leaf)  # noqa: E731
@@ -161,6 +167,9 @@ class LubricationNode(Node):
     def _solve(self, n, k, rec):
         try:
             out = self.solver.solve(n, k, self._state_from_record(rec))
+        except SolveInterrupted:
+            self._interrupted(f"solve of step {n} iteration {k}")
+            return
         except Exception as exc:  # noqa: BLE001 - report, then stop: the dynamics names the side
             self._fail(f"solve of step {n} iteration {k} failed: {exc}")
             return
@@ -192,6 +201,9 @@ class LubricationNode(Node):
                 self._answer(n, int(rec["iteration"]), out)
             else:
                 out = self.solver.commit(n)
+        except SolveInterrupted:
+            self._interrupted(f"solve of step {n}")
+            return
         except Exception as exc:  # noqa: BLE001
             self._fail(f"commit of step {n} failed: {exc}")
             return
@@ -213,6 +225,12 @@ class LubricationNode(Node):
             if self.full:
                 self.pub_f64[leaf].publish(M.f64_field_msg(arr, out.step, rec["time_s"]))
 
+    def _interrupted(self, what):
+        """Shutdown requested (Ctrl-C / SIGTERM) while solving: nothing is published for it."""
+        self.get_logger().info(f"{self.side} side: shutdown requested: {what} stopped")
+        if not self.done_future.done():
+            self.done_future.set_result("interrupted")
+
     def _fail(self, text):
         self.get_logger().error(f"{self.side} side: {text}")
         self.pub_diag.publish(M.string_msg({"side": self.side, "error": text}))
@@ -233,7 +251,8 @@ def main(args=None):
     try:
         node = LubricationNode()
         rclpy.spin_until_future_complete(node, node.done_future)
-        node.flush()
+        if node.context.ok():  # after SIGINT/SIGTERM the context is shut down: nothing to flush
+            node.flush()
         rc = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

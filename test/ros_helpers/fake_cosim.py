@@ -12,6 +12,7 @@ import numpy as np
 
 from pistontribo_ros import layouts
 from pistontribo_ros.core.cosim import CoupledStepper, state_from_record  # noqa: F401 (re-exported)
+from pistontribo_ros.core.errors import SolveInterrupted
 from pistontribo_ros.core.state import SIDES, PistonState, Reaction, SideReaction, side_sign
 
 SLEEP = float(os.environ.get("FAKE_SOLVE_S", "0"))
@@ -30,8 +31,9 @@ class SideOutcome:
 
 
 class SideSolver:
-    def __init__(self, cfg, side, mesh=None):
+    def __init__(self, cfg, side, mesh=None, should_stop=None):
         self.cfg, self.side, self.sign = cfg, side, side_sign(side)
+        self.should_stop = should_stop
         self.nx, self.ny = mesh or (cfg.solver.mesh_nx, cfg.solver.mesh_ny)
         self.C = cfg.piston.radial_clearance_m
         self.grid = {"nx": self.nx, "ny": self.ny, "dx_m": 1e-3, "dy_m": 1e-3, "x0_m": 0.0, "y0_m": 0.0,
@@ -42,12 +44,13 @@ class SideSolver:
 
     def solve(self, step, iteration, st: PistonState):
         if SLEEP:
-            time.sleep(SLEEP)
+            self._sleep(SLEEP)
         if _STALL and not getattr(self, "_stalled", False):
             side, n, secs = _STALL.split(":")
             if side == self.side and int(n) == step and iteration == 0:
                 self._stalled = True
-                time.sleep(float(secs))
+                print(f"fake stall: {side} side, step {n}, {secs} s", flush=True)
+                self._sleep(float(secs))
         s, C = self.sign, self.C
         ht, hb = C - s * st.e_t_m, C - s * st.e_b_m
         k, c = 2e8, 2e4
@@ -69,6 +72,14 @@ class SideSolver:
                           self.grid)
         self._last = (step, iteration, out)
         return out
+
+    def _sleep(self, secs):
+        """A long 'solve' that polls should_stop like the real one (between Newton iterations)."""
+        t_end = time.monotonic() + secs
+        while time.monotonic() < t_end:
+            if self.should_stop is not None and self.should_stop():
+                raise SolveInterrupted(f"{self.side} side: solve stopped on request")
+            time.sleep(min(0.05, max(t_end - time.monotonic(), 0.0)))
 
     def commit(self, step, state=None):
         if self._last is None or self._last[0] != step:

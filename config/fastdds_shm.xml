@@ -7,7 +7,10 @@
   Why: with the default transports Fast DDS drops large back-to-back messages between
   processes (measured: 146-162 of 200 reliable 1.3 MB Image messages delivered).  A
   shared-memory transport whose segment holds many paper-mesh (1800 x 180) arrays delivers
-  all of them (test/test_nodes_shm.py sends 200 back-to-back 1.3 MB images, expects 200).
+  all of them (test/test_nodes_shm.py sends 200 1.3 MB images back to back, in bursts of
+  half the fields' KEEP_LAST depth, and expects 200; a single burst longer than that depth
+  can lose samples with any transport: on 2026-12-16 one burst of 200 gave 178-200 with this
+  profile and 200 with the default transports).
 
   Sizing: one 1800 x 180 32FC1 image is 1.30 MB, a full-precision float64 field 2.59 MB;
   each lubrication node publishes 3 fields per crank step.  The 64 MiB segment holds ~50

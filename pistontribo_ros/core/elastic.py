@@ -87,7 +87,7 @@ class ElasticInfluence:
         my = np.arange(-(self.ny - 1), self.ny) * self.dy_m
         if self.rigid:
             self.kernel = np.zeros((2 * self.nx - 1, 2 * self.ny - 1))
-            self._kf = None
+            self._kf_t = None
             return
         self.kernel = patch_kernel(mx[:, None], my[None, :], self.dx_m, self.dy_m, self.reduced_modulus_Pa)
         self._sx = sfft.next_fast_len(2 * self.nx - 1, real=True)
@@ -103,7 +103,9 @@ class ElasticInfluence:
             kp[:nx_, -(ny_ - 1):] = K[nx_ - 1:, :ny_ - 1]
         if nx_ > 1 and ny_ > 1:
             kp[-(nx_ - 1):, -(ny_ - 1):] = K[:nx_ - 1, :ny_ - 1]
-        self._kf = sfft.rfft2(kp, workers=self.workers)
+        # spectrum in the solver's (y, x) layout: x (the long, contiguous axis) is transformed
+        # first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
+        self._kf_t = sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers)
 
     @classmethod
     def zero(cls, nx: int, ny: int, dx_m: float, dy_m: float) -> "ElasticInfluence":
@@ -160,20 +162,25 @@ class ElasticInfluence:
         return self._deflect(p, out)
 
     def _deflect(self, p, out):
-        """Unchecked deflection (solver internal): ``p`` and ``out`` are (nx, ny) arrays."""
-        if self.rigid:
-            out[...] = 0.0
-            return out
-        # rows beyond nx of the padded pressure are zero: transform along y first on the nx
-        # rows only, then along x with zero padding; inverse likewise keeps only nx rows.
-        wk = self.workers
-        q = sfft.fft(sfft.rfft(p, n=self._sy, axis=1, workers=wk), n=self._sx, axis=0,
-                     overwrite_x=True, workers=wk)
-        q *= self._kf
-        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)[: self.nx]
-        w = sfft.irfft(q, n=self._sy, axis=1, workers=wk)
-        out[...] = w[: self.nx, : self.ny]
+        """Unchecked deflection: ``p`` and ``out`` are (nx, ny) arrays."""
+        self._deflect_t(p.T, out.T)
         return out
+
+    def _deflect_t(self, p_t, out_t):
+        """Unchecked deflection in the solver's layout: ``p_t`` and ``out_t`` are (ny, nx)."""
+        if self.rigid:
+            out_t[...] = 0.0
+            return out_t
+        # rows beyond ny of the padded pressure are zero: real transform along x on the ny
+        # rows only, then along y with zero padding; the inverse keeps only ny rows.
+        wk = self.workers
+        q = sfft.fft(sfft.rfft(p_t, n=self._sx, axis=1, workers=wk), n=self._sy, axis=0,
+                     overwrite_x=True, workers=wk)
+        q *= self._kf_t
+        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)[: self.ny]
+        w = sfft.irfft(q, n=self._sx, axis=1, workers=wk)
+        out_t[...] = w[:, : self.nx]
+        return out_t
 
 
 def deflection_direct(p_Pa, dx_m: float, dy_m: float, reduced_modulus_Pa: float):

@@ -689,7 +689,7 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     ny, nx = b.shape
     L0 = mg.fine
     tmp = np.zeros((ny, nx))
-    wv = np.zeros((nx, ny))
+    wv = np.zeros((ny, nx))
     near = np.zeros((ny, nx))
     dh = np.zeros((ny, nx))
     Jv = np.zeros((ny, nx))
@@ -701,9 +701,9 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     def apply_J(v):
         k_res(L0.B0, L0.Bm, L0.Bp, mg.b, zero, v, Jv)
         out = -Jv
-        elastic._deflect(v.T, wv)
+        elastic._deflect_t(v, wv)
         k_conv(v, K, r, near)
-        np.subtract(wv.T, near, out=dh)
+        np.subtract(wv, near, out=dh)
         k_dh(dh, rho, u, dx, dtinv, mask, tmp)
         return out + tmp
 
@@ -991,7 +991,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_residual_op = _residual_op if par else _residual_op_s
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
-    w_buf = np.zeros((nx, ny))
     Axf = np.zeros((ny, nx - 1))
     Ayf = np.zeros((ny - 1, nx))
     F = np.zeros((ny, nx))
@@ -1031,8 +1030,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     for it in range(max_iter + 1):
         # ----- state at the current iterate
         if not rigid:
-            elastic._deflect(p.T, w_buf)
-            w_t[...] = w_buf.T
+            elastic._deflect_t(p, w_t)
         h = hr + w_t
         for k in range(len(regions)):
             h = h + offsets[k] * masks[k]

@@ -3,7 +3,10 @@
 They go back to back in bursts of half the writer's KEEP_LAST depth (``FIELDS_DEPTH``): a
 burst longer than the history lets a fast writer drop samples the reader has not yet
 acknowledged, whatever the transport (DDS semantics; measured 178-200 of 200 for one burst of
-200 with this profile).  The product publishes 3 fields per side and crank step."""
+200 with this profile).  The reader's history holds all 200 (shm_sub.py): a Python reader that
+takes one message per spin can lag by more than the depth (one loss in a full `make test` run
+with the fields' depth of 100 on the reader).  The product publishes 3 fields per side and
+crank step."""
 import os
 import subprocess
 

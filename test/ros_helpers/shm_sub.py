@@ -11,7 +11,12 @@ n = int(sys.argv[1])
 rclpy.init()
 node = rclpy.create_node("shm_sub")
 got = []
-node.create_subscription(Image, "/shm_test/image", lambda m: got.append(m.header.stamp.nanosec), M.qos("fields"))
+# the fields' QoS with a reader history that holds all n: this Python reader takes one message
+# per spin and may lag the writer by more than the product's depth (the product's recorder takes
+# raw CDR, 6 field messages per side and step)
+qos = M.qos("fields")
+qos.depth = max(qos.depth, n)
+node.create_subscription(Image, "/shm_test/image", lambda m: got.append(m.header.stamp.nanosec), qos)
 t_last = time.time() + 30
 while time.time() < t_last and len(got) < n:
     before = len(got)

@@ -102,15 +102,41 @@ def test_reynolds_cavitation_boundary_of_parabolic_gap():
     assert res.residual <= 1e-5
 
 
-def test_linear_cavitating_newton_steps_are_exact_line_solves():
-    """Long bearing (one interior x-line): the multigrid's line solve is exact, so every Newton
-    system of the rigid iso-viscous problem takes one V-cycle - also when the active set repeats
-    (the masked operator must be rebuilt each iteration: with stale unmasked rows the
-    cavitated nodes drifted and 5 Newton steps took 12 V-cycles)."""
+@pytest.mark.parametrize("u", [1.0, -1.0])
+def test_linear_cavitating_line_is_solved_by_one_projected_line_sweep(u):
+    """Long bearing (one interior x-line, one pressurised part upstream of one cavitated
+    part): the projected (Brennan-Schwartz) line sweep solves the line's complementarity
+    problem exactly, so the first Newton iteration ends at round-off and the second only
+    confirms it; without the sweep the pointwise active-set rule took 5 Newton iterations
+    (freeing one node a step).  The V-cycles never outnumber the Newton steps (the masked
+    operator is rebuilt each iteration: with stale unmasked rows the cavitated nodes drifted
+    and 5 Newton steps took 12 V-cycles).  u = -1 runs the mirrored film and sweep direction."""
     x = np.linspace(-2e-3, 2e-3, 201)
-    res = solve_reynolds(long_bearing(10e-6 + x ** 2 / (2 * 0.02)), x[1] - x[0], 1.0, 1.0, ISO, tol=1e-9)
+    h = 10e-6 + x ** 2 / (2 * 0.02)
+    res = solve_reynolds(long_bearing(h), x[1] - x[0], 1.0, u, ISO, tol=1e-9)
     assert res.success, res.message
-    assert res.nit_linear == res.nit
+    assert res.nit == 2 and res.history[1][0] <= 1e-12
+    assert res.nit_linear <= res.nit
+    # the film is symmetric: the opposite velocity gives the mirrored field
+    ref = solve_reynolds(long_bearing(h), x[1] - x[0], 1.0, abs(u), ISO, tol=1e-9)
+    mirrored = ref.p_Pa if u > 0 else ref.p_Pa[::-1]
+    np.testing.assert_allclose(res.p_Pa, mirrored, rtol=0, atol=1e-9 * float(ref.p_Pa.max()))
+
+
+def test_reynolds_boundary_tail_of_a_conformal_film_takes_few_newton_steps():
+    """Skirt-like conformal film (barrel R_x = 1000 m over 33 mm, 57.5 um clearance around a
+    47.5 mm radius, 0.5 um minimum film, u = -0.95 m/s): the pressure decays over a long, nearly
+    parallel diverging tail to a Reynolds boundary hundreds of nodes from the minimum film.
+    The projected line sweep moves each line's boundary in one sweep: 5 Newton iterations from
+    a cold start to 1e-9 (the pointwise active-set rule alone took 20)."""
+    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
+    res = solve_reynolds(h, x[1] - x[0], y[1] - y[0], -0.95, ISO, tol=1e-9, residual_tol=1e-9)
+    assert res.success, res.message
+    assert res.nit <= 8
+    assert 0.2 < res.cavitated_fraction < 0.8  # a real free boundary in the domain
 
 
 # ----------------------------------------------------------------------------- EHL
@@ -196,16 +222,16 @@ def test_callback_stops_the_solve_and_says_so():
     h, dx, dy = small_case()
     seen = []
 
-    def stop_after_two(nit, residual, pchange):
+    def stop_after_one(nit, residual, pchange):
         seen.append((nit, residual, pchange))
-        return nit >= 2
+        return nit >= 1
 
     full = solve_reynolds(h, dx, dy, 1.0, ISO)
-    assert full.nit > 2 and not full.interrupted
-    res = solve_reynolds(h, dx, dy, 1.0, ISO, callback=stop_after_two)
-    assert res.interrupted and not res.success and res.nit == 2
-    assert "stopped by the callback after 2" in res.message
-    assert [n for n, _r, _c in seen] == [0, 1, 2] and seen[0][2] == math.inf
+    assert full.nit > 1 and not full.interrupted
+    res = solve_reynolds(h, dx, dy, 1.0, ISO, callback=stop_after_one)
+    assert res.interrupted and not res.success and res.nit == 1
+    assert "stopped by the callback after 1" in res.message
+    assert [n for n, _r, _c in seen] == [0, 1] and seen[0][2] == math.inf
     # a callback that never stops changes nothing
     same = solve_reynolds(h, dx, dy, 1.0, ISO, callback=lambda *a: False)
     assert np.array_equal(same.p_Pa, full.p_Pa) and same.success and not same.interrupted

@@ -55,6 +55,18 @@ Cavitation (Reynolds condition) is the complementarity problem
 Newton method on ``min(p - p_cav, F/J_ii) = 0`` (Hintermueller, Ito & Kunisch 2002): nodes
 with ``p - p_cav < F/J_ii`` are set to p_cav, the Newton system is solved on the others.
 
+With a tridiagonal line Jacobian (rigid, incompressible: b = 1) each Newton iteration starts
+with a projected x-line sweep (zebra order): every line solves its linearised complementarity
+problem with the neighbour lines held, by the Brennan-Schwartz projected Thomas algorithm
+(elimination from the upstream end, back-substitution with p = max(p, p_cav) from the
+downstream end; exact for a line whose pressurised part lies upstream of its cavitated part).
+The pointwise active-set rule alone moves a Reynolds boundary one node per iteration - a
+nearly parallel, diverging skirt film has a pressure tail hundreds of nodes long (a warm
+1800x180 bench solve freed 2,400-3,300 nodes per iteration for 5 iterations and needed 169 to
+converge to 1e-10; with the sweep 9) - while the grid anisotropy (dx << dy) makes each
+x-line nearly independent.  The sweep's change is part of the Newton step; the multigrid
+then corrects the y-smooth error on the new active set.
+
 Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998, seed eq.
 23-24).  The Jacobian holds the frozen Poiseuille operator, the derivative of the Couette and
 squeeze terms with respect to density and - for elastic surfaces - the near-field influence of
@@ -546,6 +558,80 @@ def _front_extend(p, pc, F, S, Axf, dx, out):
 
 
 @njit(cache=True, parallel=True)
+def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
+    """Projected x-line relaxation of the linearised complementarity problem (tridiagonal
+    line Jacobian, b = 1) on the lines j = color, color + 2, ... (in parallel).
+
+    Line j solves ``z >= 0, G(z) = F_j + B0_j (z - z0) + Bm_j dP_{j-1} + Bp_j dP_{j+1} >= 0,
+    z G(z) = 0`` for z = p + dP - pcav (nodes with ``free_ok`` False keep dP = 0) by the
+    Brennan-Schwartz projected Thomas algorithm: elimination from the upstream end of the
+    line (``up_high``: u < 0, upstream at high x), back-substitution from the downstream end
+    with the projection z = max(z, 0).  Exact for a line with one free (pressurised) part
+    reaching upstream of one cavitated part (Jaillet, Lamberton & Lapeyre 1990, Acta Appl.
+    Math. 21: 263-289), as a Reynolds-boundary tail is; otherwise an approximation that the
+    outer semismooth Newton iteration corrects.  Writes dP on the lines of this colour."""
+    ny, nx = p.shape
+    nl = (ny - color + 1) // 2
+    for jj in prange(nl):
+        j = color + 2 * jj
+        a = np.empty(nx)
+        d = np.empty(nx)
+        c = np.empty(nx)
+        q = np.empty(nx)
+        for i in range(nx):
+            z0 = p[j, i] - pcav
+            if not free_ok[j, i]:
+                a[i] = 0.0
+                d[i] = 1.0
+                c[i] = 0.0
+                q[i] = z0
+                continue
+            g = F[j, i]
+            for k in range(3):
+                col = i + k - 1
+                if col >= 0 and col < nx:
+                    if j > 0:
+                        g += Bm[j, i, k] * dP[j - 1, col]
+                    if j < ny - 1:
+                        g += Bp[j, i, k] * dP[j + 1, col]
+            a[i] = B0[j, i, 0] if i > 0 else 0.0
+            d[i] = B0[j, i, 1]
+            c[i] = B0[j, i, 2] if i < nx - 1 else 0.0
+            s = d[i] * z0 - g
+            if i > 0:
+                s += a[i] * (p[j, i - 1] - pcav)
+            if i < nx - 1:
+                s += c[i] * (p[j, i + 1] - pcav)
+            q[i] = s
+        if up_high:
+            for i in range(nx - 2, -1, -1):
+                m = c[i] / d[i + 1]
+                d[i] -= m * a[i + 1]
+                q[i] -= m * q[i + 1]
+            zp = 0.0
+            for i in range(nx):
+                den = d[i] if d[i] != 0.0 else 1e-300
+                z = (q[i] - a[i] * zp) / den
+                if free_ok[j, i] and z < 0.0:
+                    z = 0.0
+                dP[j, i] = z - (p[j, i] - pcav)
+                zp = z
+        else:
+            for i in range(1, nx):
+                m = a[i] / d[i - 1]
+                d[i] -= m * c[i - 1]
+                q[i] -= m * q[i - 1]
+            zp = 0.0
+            for i in range(nx - 1, -1, -1):
+                den = d[i] if d[i] != 0.0 else 1e-300
+                z = (q[i] - c[i] * zp) / den
+                if free_ok[j, i] and z < 0.0:
+                    z = 0.0
+                dP[j, i] = z - (p[j, i] - pcav)
+                zp = z
+
+
+@njit(cache=True, parallel=True)
 def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
     """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only."""
     ny, nx = dh.shape
@@ -594,6 +680,7 @@ _source_s = njit(cache=True)(_source.py_func)
 _front_extend_s = njit(cache=True)(_front_extend.py_func)
 _apply_dh_s = njit(cache=True)(_apply_dh.py_func)
 _line_conv_s = njit(cache=True)(_line_conv.py_func)
+_lcp_lines_s = njit(cache=True)(_lcp_lines.py_func)
 
 
 class _Level:
@@ -663,13 +750,17 @@ class _Multigrid:
         (_prolong_add if L.par else _prolong_add_s)(Lc.e, L.mask, e)
         self._smooth(L, rhs, e, (1, 0))
 
-    def solve(self, rhs, e, rtol, max_cycles):
-        """Cycles until ||rhs - A e||_inf <= rtol ||rhs||_inf; returns (cycles, ratio)."""
+    def solve(self, rhs, e, rtol, max_cycles, ref=None):
+        """Cycles until ||rhs - A e||_inf <= rtol * ref (default ref = ||rhs||_inf); returns
+        (cycles, ratio to ref)."""
         L = self.levels[0]
         e[...] = 0.0
-        r0 = float(np.max(np.abs(rhs)))
-        if r0 == 0.0:
+        rn = float(np.max(np.abs(rhs)))
+        if rn == 0.0:
             return 0, 0.0
+        r0 = rn if ref is None else max(float(ref), rn)
+        if rn <= rtol * r0:
+            return 0, rn / r0
         ratio = 1.0
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
@@ -989,6 +1080,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
     k_residual_op = _residual_op if par else _residual_op_s
+    k_lcp_lines = _lcp_lines if par else _lcp_lines_s
+    line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
+    dP = np.zeros((ny, nx))
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     Axf = np.zeros((ny, nx - 1))
@@ -1101,8 +1195,21 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                        f"tol {tol:g}, residual_tol {rtol_res:g})")
             break
         nit += 1
+        # ----- projected x-line sweep (tridiagonal line Jacobian): the Reynolds boundary of each
+        # line moves to where the linearised line problem puts it, in one sweep - the pointwise
+        # active-set rule frees one node per line and iteration (a diverging, nearly parallel
+        # skirt film has a Reynolds-boundary tail hundreds of nodes long).  The sweep's change
+        # dP is part of this iteration's step (damped with it); F is updated linearly.
+        ps, Fs = p, F
+        if line_lcp:
+            dP.fill(0.0)
+            for color in (0, 1):
+                k_lcp_lines(L0.B0, L0.Bm, L0.Bp, F, p, pcav, interior, u < 0.0, color, dP)
+            ps = p + dP
+            Fs = np.empty_like(F)
+            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, F, -dP, Fs)
         # ----- active set of the semismooth Newton step
-        fixed = boundary | ((p - pcav) < F / diag_s)
+        fixed = boundary | ((ps - pcav) < Fs / diag_s)
         # Growth of the pressurised set: the pointwise active-set rule frees only the node
         # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
         # diverging gap may have to advance many nodes.  Near such a boundary
@@ -1115,15 +1222,15 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # The extension is a predictor for the first iterations only: near convergence it
         # would free and re-fix the same band of nodes every iteration (a limit cycle of the
         # active set, seen on ring contacts near TDC), so later iterations use the pointwise rule.
-        if it < _FRONT_EXTEND_ITERS:
+        if it < _FRONT_EXTEND_ITERS and not line_lcp:
             k_source(p, g, gp, u, dx, dtinv, S)
             k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
             fixed = fixed & ~(spec_buf & interior)
-        dpA = np.where(fixed & interior, pcav - p, 0.0)
+        dpA = np.where(fixed & interior, pcav - ps, 0.0)
         if np.any(dpA):
-            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, -F, dpA, rhs)
+            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, -Fs, dpA, rhs)
         else:
-            np.negative(F, out=rhs)
+            np.negative(Fs, out=rhs)
         rhs[fixed] = 0.0
         # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
         # smooths and computes residuals with the masked operator).  A linear problem
@@ -1136,9 +1243,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             mg.setup()
         fixed_prev = fixed
         if rigid:
-            def lin_solve(bvec, xvec):
+            def lin_solve(bvec, xvec, ref=None, rtol=mg_rtol):
                 nonlocal nit_linear
-                nit_linear += mg.solve(bvec, xvec, mg_rtol, mg_cycles)[0]
+                nit_linear += mg.solve(bvec, xvec, rtol, mg_cycles, ref)[0]
         else:
             def lin_solve(bvec, xvec, _K=K):
                 nonlocal gm_ratio, nit_linear
@@ -1146,7 +1253,17 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                                    gm_maxit, par)
                 nit_linear += k
                 gm_ratio = ratio
-        lin_solve(rhs, e)
+        if rigid and line_lcp:
+            # The sweep solved part of this Newton system: the linear tolerance stays relative to
+            # the residual of the whole step (before the sweep) on the same rows.  Forcing term
+            # of a linear problem: the step's error (~ its relative residual x its size, the size
+            # ~ the previous pressure change) need only stay below tol / 10.
+            forcing = mg_rtol
+            if linear and math.isfinite(pchange):
+                forcing = min(0.1, max(mg_rtol, 0.1 * tol / max(pchange, 1e-300)))
+            lin_solve(rhs, e, float(np.abs(np.where(fixed, 0.0, F)).max()), forcing)
+        else:
+            lin_solve(rhs, e)
         if ein_auto and not rigid:
             # a stagnating preconditioner (GMRES ending above _EIN_STALL x its tolerance) is
             # swapped for the other lumping weight unless that one did worse when last tried:
@@ -1163,6 +1280,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 ein_far = _EIN_FAR
                 ein_auto = False
         dp = e + dpA
+        if line_lcp:
+            dp += dP
         # ----- floating offsets: bordered system by Schur complement
         if regions:
             nreg = len(regions)

@@ -78,14 +78,15 @@ weight of the rest of the pressurised window's self-deflection lumped on the dia
 adaptive default starts with the near field alone - in a conformal, soft (piston skirt / ring)
 contact the far-field deflection is a global coupling that a lumped diagonal misrepresents
 (GMRES stagnated at a residual ratio ~0.45 in 20 iterations with weight 0.5, and converges to
-1e-3 in ~15 without it) - and swaps the weight (0 <-> 0.5) after a GMRES solve that ends above
-100 times its tolerance, unless the other weight did worse when last tried (hard, piezoviscous
+1e-3 in ~15 without it) - and swaps the weight (0 <-> 0.5) after a GMRES solve that ends above a
+relative residual of 0.1, unless the other weight did worse when last tried (hard, piezoviscous
 EHL: the near-field-only preconditioner stagnates at the pressure spike; at 1800x180 the
 conformal case ends its first solve at ~0.03, which a swap at 10x the tolerance mistook for
 stagnation: 9 Newton iterations instead of 4).  After 20 Newton iterations the adaptive mode
 keeps the lumped weight for the rest of the solve (a cold, steady start at 900x90 cycled at a
 pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
-the lumped weight).  The EIN linear system is solved by a multigrid with
+the lumped weight).  GMRES stops at a relative residual of 3e-2 or after 20 iterations.
+The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
@@ -109,7 +110,7 @@ from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
-_EIN_STALL = 100.0  # GMRES ending above _EIN_STALL x its tolerance counts as stagnation
+_EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
@@ -1106,7 +1107,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if mg_cycles is None:
         mg_cycles = 8 if linear else 2
     mg_rtol = 1e-4 if linear else 0.05
-    gm_rtol, gm_maxit = 1e-3, 20
+    # GMRES to a relative residual of 3e-2 (at most 20 iterations): the EIN Newton converges
+    # linearly, so tighter steps cost more GMRES than they save Newton iterations (warm bench
+    # solves: 900x90 75 -> 47 GMRES iterations at 1e-3 -> 3e-2, 1800x180 108 -> 89, the same
+    # Newton count)
+    gm_rtol, gm_maxit = 3e-2, 20
     h_floor = 1e-12
     history = []
     pchange = math.inf
@@ -1236,7 +1241,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # smooths and computes residuals with the masked operator).  A linear problem
         # (constant coefficients) keeps its factorisation when the active set is unchanged.
         # (Keeping the coarse levels when only ~1 % of the nodes changed state was tried: the
-        # stale coarse operator took 8 V-cycles instead of 2-3 at 1800x180.)
+        # stale coarse operator took 8 V-cycles instead of 2-3 at 1800x180; again with the line
+        # sweep, where the later steps change 1.8-2.6 % of the nodes: 12 V-cycles instead of 7.)
         k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
         same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
         if not (linear and same):
@@ -1265,13 +1271,13 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             lin_solve(rhs, e)
         if ein_auto and not rigid:
-            # a stagnating preconditioner (GMRES ending above _EIN_STALL x its tolerance) is
+            # a stagnating preconditioner (GMRES ending above a relative residual _EIN_STALL) is
             # swapped for the other lumping weight unless that one did worse when last tried:
             # near field alone suits the conformal contacts, the lumped far field the hard,
             # piezoviscous EHL spike
             ein_ratio[ein_far] = gm_ratio
             other = _EIN_FAR if ein_far == 0.0 else 0.0
-            if gm_ratio > _EIN_STALL * gm_rtol and ein_ratio.get(other, 0.0) < gm_ratio:
+            if gm_ratio > _EIN_STALL and ein_ratio.get(other, 0.0) < gm_ratio:
                 ein_far = other
             if it + 1 >= _EIN_NEWTON_STALL:
                 # Newton itself stalls (a cold steady start at 900x90 and finer oscillated at a

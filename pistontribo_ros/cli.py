@@ -255,7 +255,8 @@ def execute(plan) -> int:
     signal.signal(signal.SIGTERM, _term)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pistontribo_cli")
-    prog = {"step": 0, "angle": None, "film": math.inf, "t0": None, "warmup": None, "status": None}
+    # step: index of the last converged step received (None until the first, the initial state)
+    prog = {"step": None, "angle": None, "film": math.inf, "t0": None, "warmup": None, "status": None}
     from std_msgs.msg import Float64MultiArray, String
 
     def on_state(msg):
@@ -360,7 +361,7 @@ def _last_error(logs, name):
 
 
 def _progress(prog, nsteps, tty):
-    step = prog["step"]
+    step = prog["step"] or 0
     frac = min(1.0, step / nsteps) if nsteps else 0.0
     width = 30
     bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
@@ -378,12 +379,13 @@ def _summary(plan, prog, rc, reason, procs):
                            "pistontribo_ros.tools.bagio / pistontribo inspect)"))
     st = prog.get("status") or {}
     if rc == 0:
-        print(f"run completed: {st.get('steps', prog['step'])} steps in {st.get('wall_time_s', 0):.1f} s "
+        print(f"run completed: {st.get('steps', prog['step'] or 0)} steps in {st.get('wall_time_s', 0):.1f} s "
               f"({st.get('s_per_step') or 0:.3f} s/step, {st.get('trials', 0)} exchanges)")
     else:
         print(f"run FAILED: {reason or st.get('reason') or 'unknown reason'}", file=sys.stderr)
-        print(f"  last converged step {prog['step']}; logs in {os.path.join(plan['out'], 'logs')}",
-              file=sys.stderr)
+        last = ("no step converged yet (stopped while solving the initial state)" if prog["step"] is None
+                else f"last converged step {prog['step']}")
+        print(f"  {last}; logs in {os.path.join(plan['out'], 'logs')}", file=sys.stderr)
     if math.isfinite(prog["film"]):
         note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if prog["film"] < 0 else ""
         print(f"minimum film over the window: {prog['film'] * 1e6:.3f} um{note}")

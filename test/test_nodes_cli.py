@@ -76,3 +76,14 @@ def test_effective_params_file_roundtrips(tmp_path):
     assert cfg == plan["cfg"]
     assert (cfg.solver.mesh_nx, cfg.solver.mesh_ny, cfg.simulation.warmup) == (60, 10, False)
     assert plan["nsteps"] == 40
+
+
+@pytest.mark.parametrize("step, needle", [(None, "no step converged yet"), (4, "last converged step 4")])
+def test_failed_run_summary_says_how_far_it_got(capsys, tmp_path, step, needle):
+    # stopped while the initial state was still being solved (a paper-mesh step 0 takes minutes):
+    # no state message arrived, so no step may be called converged
+    plan = {"bag": str(tmp_path / "bag"), "out": str(tmp_path)}
+    prog = {"step": step, "angle": None, "film": float("inf"), "t0": None, "warmup": None, "status": None}
+    cli._summary(plan, prog, 1, "interrupted", {})
+    err = capsys.readouterr().err
+    assert "run FAILED: interrupted" in err and needle in err, err

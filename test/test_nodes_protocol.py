@@ -180,7 +180,7 @@ def test_cli_killing_a_lubrication_node_ends_the_run_with_a_clear_error_and_a_re
             p.terminate()  # the CLI stops its nodes on SIGTERM
             p.communicate(timeout=60)
     assert p.returncode == 1, stdout + stderr
-    assert "run FAILED" in stderr and "side major" in stderr, stderr
+    assert "run FAILED" in stderr and "side major" in stderr and "last converged step" in stderr, stderr
     info = bagio.bag_info(bag)
     assert info["complete"]  # the recorder still closed the bag
     steps = [int(m.data[0]) for _t, _ty, _ts, m in bagio.iter_messages(bag, topics=[layouts.STATE])]

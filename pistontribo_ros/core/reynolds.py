@@ -558,6 +558,27 @@ def _front_extend(p, pc, F, S, Axf, dx, out):
                     k += sgn
 
 
+@njit(cache=True)
+def _bs_line(a, d, c, q, free, z):
+    """Brennan-Schwartz projected Thomas algorithm on one tridiagonal line (sub-diagonal a,
+    diagonal d, super-diagonal c, right-hand side q; d and q are overwritten): elimination from
+    the last node (upstream) to the first, back-substitution from the first (downstream) with
+    z = max(z, 0) on the ``free`` nodes."""
+    n = d.shape[0]
+    for i in range(n - 2, -1, -1):
+        m = c[i] / d[i + 1]
+        d[i] -= m * a[i + 1]
+        q[i] -= m * q[i + 1]
+    zp = 0.0
+    for i in range(n):
+        den = d[i] if d[i] != 0.0 else 1e-300
+        v = (q[i] - a[i] * zp) / den
+        if free[i] and v < 0.0:
+            v = 0.0
+        z[i] = v
+        zp = v
+
+
 @njit(cache=True, parallel=True)
 def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
     """Projected x-line relaxation of the linearised complementarity problem (tridiagonal
@@ -604,32 +625,14 @@ def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
             if i < nx - 1:
                 s += c[i] * (p[j, i + 1] - pcav)
             q[i] = s
+        z = np.empty(nx)
+        fr = free_ok[j]
         if up_high:
-            for i in range(nx - 2, -1, -1):
-                m = c[i] / d[i + 1]
-                d[i] -= m * a[i + 1]
-                q[i] -= m * q[i + 1]
-            zp = 0.0
-            for i in range(nx):
-                den = d[i] if d[i] != 0.0 else 1e-300
-                z = (q[i] - a[i] * zp) / den
-                if free_ok[j, i] and z < 0.0:
-                    z = 0.0
-                dP[j, i] = z - (p[j, i] - pcav)
-                zp = z
-        else:
-            for i in range(1, nx):
-                m = a[i] / d[i - 1]
-                d[i] -= m * c[i - 1]
-                q[i] -= m * q[i - 1]
-            zp = 0.0
-            for i in range(nx - 1, -1, -1):
-                den = d[i] if d[i] != 0.0 else 1e-300
-                z = (q[i] - c[i] * zp) / den
-                if free_ok[j, i] and z < 0.0:
-                    z = 0.0
-                dP[j, i] = z - (p[j, i] - pcav)
-                zp = z
+            _bs_line(a, d, c, q, fr, z)
+        else:  # the same elimination on the mirrored line (sub- and super-diagonal swap)
+            _bs_line(c[::-1], d[::-1], a[::-1], q[::-1], fr[::-1], z[::-1])
+        for i in range(nx):
+            dP[j, i] = z[i] - (p[j, i] - pcav)
 
 
 @njit(cache=True, parallel=True)

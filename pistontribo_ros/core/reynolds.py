@@ -1086,7 +1086,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_residual_op = _residual_op if par else _residual_op_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
-    dP = np.zeros((ny, nx))
+    dP = np.zeros((ny, nx)) if line_lcp else None
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     Axf = np.zeros((ny, nx - 1))
@@ -1262,7 +1262,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                                    gm_maxit, par)
                 nit_linear += k
                 gm_ratio = ratio
-        if rigid and line_lcp:
+        if line_lcp:  # (b = 1: rigid)
             # The sweep solved part of this Newton system: the linear tolerance stays relative to
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
             # of a linear problem: the step's error (~ its relative residual x its size, the size

@@ -361,3 +361,49 @@ def test_couette_self_weights_are_the_diagonal_of_the_upwind_term(u):
         g[:, i] = 1.0
         _source(zero, g, zero, u, dx, 0.0, S)
         assert S[1, i] == pytest.approx(u * w[i], rel=1e-14)
+
+
+@pytest.mark.parametrize("serial", [False, True])
+def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
+    # b = 1 (rigid, incompressible) runs unrolled twins of the banded multigrid kernels: the
+    # same arithmetic, so the same numbers, on a masked operator with full bands in all three
+    # line couplings (as the Galerkin coarse levels have)
+    from pistontribo_ros.core import reynolds as R
+    sfx = "_s" if serial else ""
+    k = {n: getattr(R, n + sfx) for n in ("_zebra_sweep", "_zebra_sweep_tri", "_residual_op", "_residual_op_tri",
+                                          "_galerkin", "_galerkin_tri", "_factor_lines", "_apply_mask")}
+    rng = np.random.default_rng(7)
+    ny, nx, b = 11, 17, 1
+    B0 = -rng.uniform(0.1, 1.0, (ny, nx, 3))
+    Bm = -rng.uniform(0.0, 0.3, (ny, nx, 3))
+    Bp = -rng.uniform(0.0, 0.3, (ny, nx, 3))
+    B0[:, :, 1] = 4.0 + rng.uniform(0.0, 1.0, (ny, nx))
+    fixed = rng.uniform(size=(ny, nx)) < 0.3
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    mask = np.zeros((ny, nx))
+    k["_apply_mask"](fixed, b, B0, Bm, Bp, mask)
+    W = np.zeros((ny, nx, 3))
+    k["_factor_lines"](B0, b, W, np.zeros((ny, nx, 1)), np.zeros((ny, nx), dtype=np.int64))
+    Wg = np.zeros((ny, nx, 4))
+    Lm = np.zeros((ny, nx, 1))
+    piv = np.zeros((ny, nx), dtype=np.int64)
+    k["_factor_lines"](B0, b, Wg, Lm, piv)
+    rhs = rng.standard_normal((ny, nx))
+    e_gen = rng.standard_normal((ny, nx))
+    e_tri = e_gen.copy()
+    for color in (0, 1, 1, 0):
+        k["_zebra_sweep"](Wg, Lm, piv, Bm, Bp, b, rhs, e_gen, color)
+        k["_zebra_sweep_tri"](W, Bm, Bp, rhs, e_tri, color)
+    np.testing.assert_allclose(e_tri, e_gen, rtol=1e-13, atol=1e-13)
+    r_gen = np.empty((ny, nx))
+    r_tri = np.empty((ny, nx))
+    k["_residual_op"](B0, Bm, Bp, b, rhs, e_gen, r_gen)
+    k["_residual_op_tri"](B0, Bm, Bp, rhs, e_gen, r_tri)
+    np.testing.assert_allclose(r_tri, r_gen, rtol=1e-13, atol=1e-13)
+    nyc = (ny - 1) // 2 + 1
+    coarse = [np.zeros((nyc, nx, 3)) for _ in range(6)] + [np.zeros((nyc, nx)), np.zeros((nyc, nx))]
+    k["_galerkin"](B0, Bm, Bp, mask, b, *coarse[0:3], coarse[6])
+    k["_galerkin_tri"](B0, Bm, Bp, mask, *coarse[3:6], coarse[7])
+    for a, t in zip(coarse[0:3] + [coarse[6]], coarse[3:6] + [coarse[7]]):
+        np.testing.assert_array_equal(t, a)
+    assert 0.0 < coarse[7].mean() < 1.0  # some coarse nodes fixed, some free

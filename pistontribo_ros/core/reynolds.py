@@ -361,6 +361,141 @@ def _prolong_add(ec, mask, e):
             e[j, i] += v
 
 
+# Tridiagonal-line (b = 1: rigid, incompressible) twins of _zebra_sweep, _residual_op and
+# _galerkin: the same arithmetic with the band loops unrolled and the edge tests taken out of
+# the inner loop (the generic kernels spend most of their time on those branches: a fine
+# 1800x180 zebra sweep 3.2 ms -> 0.95 ms).  test_reynolds checks each against its generic twin.
+
+@njit(cache=True)
+def _tri_row_gather(r, Bmj, Bpj, em, ep, fm, fp, i, nx):
+    """r - Bm_j[i] . e_{j-1} - Bp_j[i] . e_{j+1} at node i (fm, fp: 0 on a missing neighbour)."""
+    s = r
+    if i > 0:
+        s -= fm * Bmj[i, 0] * em[i - 1] + fp * Bpj[i, 0] * ep[i - 1]
+    s -= fm * Bmj[i, 1] * em[i] + fp * Bpj[i, 1] * ep[i]
+    if i < nx - 1:
+        s -= fm * Bmj[i, 2] * em[i + 1] + fp * Bpj[i, 2] * ep[i + 1]
+    return s
+
+
+@njit(cache=True, parallel=True)
+def _zebra_sweep_tri(W, Bm, Bp, rhs, e, color):
+    """_zebra_sweep for b = 1: gather and forward Thomas pass fused, solved in place in e[j]."""
+    ny, nx = e.shape
+    nl = (ny - color + 1) // 2
+    for jj in prange(nl):
+        j = color + 2 * jj
+        ej = e[j]
+        Wj = W[j]
+        rj = rhs[j]
+        Bmj = Bm[j]
+        Bpj = Bp[j]
+        fm = 1.0 if j > 0 else 0.0
+        fp = 1.0 if j < ny - 1 else 0.0
+        em = e[j - 1] if j > 0 else e[j]
+        ep = e[j + 1] if j < ny - 1 else e[j]
+        y = (_tri_row_gather(rj[0], Bmj, Bpj, em, ep, fm, fp, 0, nx)) * Wj[0, 1]
+        ej[0] = y
+        for i in range(1, nx - 1):
+            s = rj[i] - (Bmj[i, 0] * em[i - 1] + Bmj[i, 1] * em[i] + Bmj[i, 2] * em[i + 1]) * fm \
+                - (Bpj[i, 0] * ep[i - 1] + Bpj[i, 1] * ep[i] + Bpj[i, 2] * ep[i + 1]) * fp
+            y = (s - Wj[i, 0] * y) * Wj[i, 1]
+            ej[i] = y
+        if nx > 1:
+            i = nx - 1
+            s = _tri_row_gather(rj[i], Bmj, Bpj, em, ep, fm, fp, i, nx)
+            ej[i] = (s - Wj[i, 0] * y) * Wj[i, 1]
+        for i in range(nx - 2, -1, -1):
+            ej[i] -= Wj[i, 2] * ej[i + 1]
+
+
+@njit(cache=True, parallel=True)
+def _residual_op_tri(B0, Bm, Bp, rhs, e, out):
+    """_residual_op for b = 1: out = rhs - A e."""
+    ny, nx = e.shape
+    for j in prange(ny):
+        ej = e[j]
+        B0j = B0[j]
+        Bmj = Bm[j]
+        Bpj = Bp[j]
+        fm = 1.0 if j > 0 else 0.0
+        fp = 1.0 if j < ny - 1 else 0.0
+        em = e[j - 1] if j > 0 else e[j]
+        ep = e[j + 1] if j < ny - 1 else e[j]
+        oj = out[j]
+        rj = rhs[j]
+        for i in (0, nx - 1):
+            s = _tri_row_gather(rj[i], Bmj, Bpj, em, ep, fm, fp, i, nx) - B0j[i, 1] * ej[i]
+            if i > 0:
+                s -= B0j[i, 0] * ej[i - 1]
+            if i < nx - 1:
+                s -= B0j[i, 2] * ej[i + 1]
+            oj[i] = s
+        for i in range(1, nx - 1):
+            oj[i] = rj[i] - (B0j[i, 0] * ej[i - 1] + B0j[i, 1] * ej[i] + B0j[i, 2] * ej[i + 1]) \
+                - (Bmj[i, 0] * em[i - 1] + Bmj[i, 1] * em[i] + Bmj[i, 2] * em[i + 1]) * fm \
+                - (Bpj[i, 0] * ep[i - 1] + Bpj[i, 1] * ep[i] + Bpj[i, 2] * ep[i + 1]) * fp
+
+
+@njit(cache=True)
+def _gal_acc(C, Bs, mj, mjp, ww, nx):
+    """C[i, k] += ww m_j[i] Bs[i, k] m_jp[i + k - 1] (one fine line's coupling to line jp)."""
+    for i in range(nx):
+        mi = mj[i] * ww
+        if mi == 0.0:
+            continue
+        if i > 0:
+            C[i, 0] += Bs[i, 0] * mi * mjp[i - 1]
+        C[i, 1] += Bs[i, 1] * mi * mjp[i]
+        if i < nx - 1:
+            C[i, 2] += Bs[i, 2] * mi * mjp[i + 1]
+
+
+@njit(cache=True, parallel=True)
+def _galerkin_tri(B0, Bm, Bp, mask, C0, Cm, Cp, maskc):
+    """_galerkin for b = 1."""
+    nyf, nx, nb = B0.shape
+    nyc = C0.shape[0]
+    for J in prange(nyc):
+        C0[J, :, :] = 0.0
+        Cm[J, :, :] = 0.0
+        Cp[J, :, :] = 0.0
+        for cj in range(-1, 2):
+            j = 2 * J + cj
+            if j < 0 or j >= nyf:
+                continue
+            wj = 1.0 if cj == 0 else 0.5
+            for dj in range(-1, 2):
+                jp = j + dj
+                if jp < 0 or jp >= nyf:
+                    continue
+                Bs = B0[j] if dj == 0 else (Bm[j] if dj < 0 else Bp[j])
+                for q in range(2):
+                    if jp % 2 == 0:
+                        if q == 1:
+                            break
+                        Jp = jp // 2
+                        wjp = 1.0
+                    else:
+                        Jp = (jp - 1) // 2 + q
+                        wjp = 0.5
+                    dJ = Jp - J
+                    if Jp >= nyc or dJ < -1 or dJ > 1:
+                        continue
+                    Ct = C0[J] if dJ == 0 else (Cm[J] if dJ < 0 else Cp[J])
+                    _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx)
+        for i in range(nx):
+            if C0[J, i, 1] == 0.0:
+                for k in range(nb):
+                    C0[J, i, k] = 0.0
+                    Cm[J, i, k] = 0.0
+                    Cp[J, i, k] = 0.0
+                C0[J, i, 1] = 1.0
+                maskc[J, i] = 0.0
+            else:
+                maskc[J, i] = 1.0
+
+
 # ============================================================================ physics kernels
 # Internal arrays are (ny, nx): one contiguous row per x-line.
 
@@ -685,6 +820,9 @@ _front_extend_s = njit(cache=True)(_front_extend.py_func)
 _apply_dh_s = njit(cache=True)(_apply_dh.py_func)
 _line_conv_s = njit(cache=True)(_line_conv.py_func)
 _lcp_lines_s = njit(cache=True)(_lcp_lines.py_func)
+_zebra_sweep_tri_s = njit(cache=True)(_zebra_sweep_tri.py_func)
+_residual_op_tri_s = njit(cache=True)(_residual_op_tri.py_func)
+_galerkin_tri_s = njit(cache=True)(_galerkin_tri.py_func)
 
 
 class _Level:
@@ -698,7 +836,9 @@ class _Level:
         self.Bm = np.zeros((ny, nx, nb))
         self.Bp = np.zeros((ny, nx, nb))
         self.mask = np.zeros((ny, nx))
-        self.W = np.zeros((ny, nx, 3 * b + 1))
+        # factors of each line: Thomas (sub-diagonal, 1 / pivot, modified super-diagonal) when
+        # b = 1, else banded LU with partial pivoting (band + fill)
+        self.W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
         self.Lm = np.zeros((ny, nx, max(b, 1)))
         self.piv = np.zeros((ny, nx), dtype=np.int64)
         self.rhs = np.zeros((ny, nx))
@@ -731,10 +871,27 @@ class _Multigrid:
         if not coarse:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
-            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
+            if b == 1:
+                (_galerkin_tri if lf.par else _galerkin_tri_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, lc.B0, lc.Bm, lc.Bp,
+                                                               lc.mask)
+            else:
+                (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp,
+                                                       lc.mask)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
 
+    def residual(self, L, rhs, e, out):
+        """out = rhs - A_L e on level L."""
+        if self.b == 1:
+            (_residual_op_tri if L.par else _residual_op_tri_s)(L.B0, L.Bm, L.Bp, rhs, e, out)
+        else:
+            (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, out)
+
     def _smooth(self, L, rhs, e, order=(0, 1)):
+        if self.b == 1:
+            k = _zebra_sweep_tri if L.par else _zebra_sweep_tri_s
+            for c in order:
+                k(L.W, L.Bm, L.Bp, rhs, e, c)
+            return
         k = _zebra_sweep if L.par else _zebra_sweep_s
         for c in order:
             k(L.W, L.Lm, L.piv, L.Bm, L.Bp, self.b, rhs, e, c)
@@ -746,7 +903,7 @@ class _Multigrid:
                 self._smooth(L, rhs, e)
             return
         self._smooth(L, rhs, e, (0, 1))
-        (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+        self.residual(L, rhs, e, L.res)
         Lc = self.levels[l + 1]
         (_restrict if L.par else _restrict_s)(L.res, L.mask, Lc.rhs)
         Lc.e[...] = 0.0
@@ -768,7 +925,7 @@ class _Multigrid:
         ratio = 1.0
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
-            (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, L.res)
+            self.residual(L, rhs, e, L.res)
             ratio = float(np.max(np.abs(L.res))) / r0
             if ratio <= rtol:
                 return c, ratio
@@ -789,12 +946,11 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     dh = np.zeros((ny, nx))
     Jv = np.zeros((ny, nx))
 
-    k_res, k_conv, k_dh = (_residual_op, _line_conv, _apply_dh) if par else (_residual_op_s, _line_conv_s,
-                                                                              _apply_dh_s)
+    k_conv, k_dh = (_line_conv, _apply_dh) if par else (_line_conv_s, _apply_dh_s)
     zero = np.zeros((ny, nx))
 
     def apply_J(v):
-        k_res(L0.B0, L0.Bm, L0.Bp, mg.b, zero, v, Jv)
+        mg.residual(L0, zero, v, Jv)
         out = -Jv
         elastic._deflect_t(v, wv)
         k_conv(v, K, r, near)
@@ -1083,7 +1239,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_front_extend = _front_extend if par else _front_extend_s
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
-    k_residual_op = _residual_op if par else _residual_op_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
     dP = np.zeros((ny, nx)) if line_lcp else None
@@ -1215,7 +1370,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 k_lcp_lines(L0.B0, L0.Bm, L0.Bp, F, p, pcav, interior, u < 0.0, color, dP)
             ps = p + dP
             Fs = np.empty_like(F)
-            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, F, -dP, Fs)
+            mg.residual(L0, F, -dP, Fs)
         # ----- active set of the semismooth Newton step
         fixed = boundary | ((ps - pcav) < Fs / diag_s)
         # Growth of the pressurised set: the pointwise active-set rule frees only the node
@@ -1236,7 +1391,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             fixed = fixed & ~(spec_buf & interior)
         dpA = np.where(fixed & interior, pcav - ps, 0.0)
         if np.any(dpA):
-            k_residual_op(L0.B0, L0.Bm, L0.Bp, b, -Fs, dpA, rhs)
+            mg.residual(L0, -Fs, dpA, rhs)
         else:
             np.negative(Fs, out=rhs)
         rhs[fixed] = 0.0

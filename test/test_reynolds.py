@@ -407,3 +407,93 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     for a, t in zip(coarse[0:3] + [coarse[6]], coarse[3:6] + [coarse[7]]):
         np.testing.assert_array_equal(t, a)
     assert 0.0 < coarse[7].mean() < 1.0  # some coarse nodes fixed, some free
+
+
+@pytest.mark.parametrize("b", [1, 3])
+def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b):
+    # the assembled EIN Jacobian couples neighbour x-lines by the Poiseuille y-flux alone (its
+    # near field and the Couette stencil run along x): Bm, Bp hold their centre entries only,
+    # and the fine-level sweep and residual read just those (ym, yp)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(3)
+    ny, nx = 9, 23
+    nb = 2 * b + 1
+    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1))
+    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx))
+    rho = rng.uniform(800.0, 900.0, (ny, nx))
+    drho = rng.uniform(0.0, 1e-7, (ny, nx))
+    h = rng.uniform(1e-6, 2e-6, (ny, nx))
+    r = b - 2 if b > 1 else 0
+    K = rng.uniform(0.0, 1e-12, 2 * r + 1)
+    B0, Bm, Bp = (np.zeros((ny, nx, nb)) for _ in range(3))
+    diag = np.zeros((ny, nx))
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, -0.9, 1e-5, 1e-3, 50.0, b, B0, Bm, Bp, diag)
+    off = [k for k in range(nb) if k != b]
+    assert not Bm[:, :, off].any() and not Bp[:, :, off].any() and Bm[1:-1, 1:-1, b].all()
+    fixed = rng.uniform(size=(ny, nx)) < 0.3
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    mask = np.zeros((ny, nx))
+    R._apply_mask(fixed, b, B0, Bm, Bp, mask)
+    W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
+    Lm = np.zeros((ny, nx, b))
+    piv = np.zeros((ny, nx), dtype=np.int64)
+    R._factor_lines(B0, b, W, Lm, piv)
+    ym = np.ascontiguousarray(Bm[:, :, b])
+    yp = np.ascontiguousarray(Bp[:, :, b])
+    sweep, res = (R._zebra_sweep_tri, R._residual_op_tri) if b == 1 else (R._zebra_sweep, R._residual_op)
+    rhs = rng.standard_normal((ny, nx))
+    for serial in (False, True):
+        sfx = "_s" if serial else ""
+        sweep_yd, res_yd = getattr(R, "_zebra_sweep_yd" + sfx), getattr(R, "_residual_op_yd" + sfx)
+        e_band = rng.standard_normal((ny, nx))
+        e_yd = e_band.copy()
+        for color in (0, 1, 1, 0):
+            if b == 1:
+                sweep(W, Bm, Bp, rhs, e_band, color)
+            else:
+                sweep(W, Lm, piv, Bm, Bp, b, rhs, e_band, color)
+            sweep_yd(W, Lm, piv, ym, yp, b, rhs, e_yd, color)
+        np.testing.assert_allclose(e_yd, e_band, rtol=1e-12, atol=1e-12 * np.abs(e_band).max())
+        r_band = np.empty((ny, nx))
+        r_yd = np.empty((ny, nx))
+        if b == 1:
+            res(B0, Bm, Bp, rhs, e_band, r_band)
+        else:
+            res(B0, Bm, Bp, b, rhs, e_band, r_band)
+        res_yd(B0, ym, yp, b, rhs, e_band, r_yd)
+        np.testing.assert_allclose(r_yd, r_band, rtol=1e-12, atol=1e-12 * np.abs(r_band).max())
+
+
+def test_multigrid_reads_the_bands_again_after_the_fine_operator_changed():
+    # solve_reynolds re-assembles the unmasked fine operator every Newton iteration and applies
+    # it (line-sweep update, active-set right-hand side) before the next setup: the fine kernels
+    # must not keep reading the centre-only copy of the previous masked operator
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(5)
+    ny, nx = 7, 12
+    mg = R._Multigrid(ny, nx, 1)
+    L0 = mg.fine
+    L0.B0[...] = -rng.uniform(0.1, 1.0, (ny, nx, 3))
+    L0.B0[:, :, 1] = 5.0
+    L0.Bm[:, :, 1] = -rng.uniform(0.1, 1.0, (ny, nx))
+    L0.Bp[:, :, 1] = -rng.uniform(0.1, 1.0, (ny, nx))
+    L0.mask[...] = 1.0
+    mg.setup(ydiag=True)
+    rhs, e = rng.standard_normal((ny, nx)), rng.standard_normal((ny, nx))
+
+    def banded():
+        out = np.empty((ny, nx))
+        R._residual_op_tri(L0.B0, L0.Bm, L0.Bp, rhs, e, out)
+        return out
+
+    out = np.empty((ny, nx))
+    mg.residual(L0, rhs, e, out)
+    np.testing.assert_allclose(out, banded(), rtol=1e-13)
+    old = banded()
+    L0.Bm[:, :, 1] *= 2.0
+    mg.fine_changed()
+    mg.residual(L0, rhs, e, out)
+    np.testing.assert_allclose(out, banded(), rtol=1e-13)
+    mg.fine_changed(factored=True)  # the caller vouches the factored operator is current
+    mg.residual(L0, rhs, e, out)
+    np.testing.assert_allclose(out, old, rtol=1e-13)

@@ -496,6 +496,73 @@ def _galerkin_tri(B0, Bm, Bp, mask, C0, Cm, Cp, maskc):
                 maskc[J, i] = 1.0
 
 
+# Fine-level twins of _zebra_sweep / _residual_op for a y-coupling with the centre entry only
+# (ym = Bm[:, :, b], yp = Bp[:, :, b]): the assembled Jacobian couples neighbour lines by the
+# Poiseuille y-flux alone (the EIN near field and the Couette stencil run along x), so the fine
+# level reads 2 numbers per node for it instead of 2 (2b + 1); Galerkin coarse levels have full
+# bands.  test_reynolds checks each against its banded twin.
+
+@njit(cache=True, parallel=True)
+def _zebra_sweep_yd(W, Lm, piv, ym, yp, b, rhs, e, color):
+    ny, nx = e.shape
+    nl = (ny - color + 1) // 2
+    for jj in prange(nl):
+        j = color + 2 * jj
+        ej = e[j]
+        rj = rhs[j]
+        ymj = ym[j]
+        ypj = yp[j]
+        fm = 1.0 if j > 0 else 0.0
+        fp = 1.0 if j < ny - 1 else 0.0
+        em = e[j - 1] if j > 0 else e[j]
+        ep = e[j + 1] if j < ny - 1 else e[j]
+        if b == 1:  # gather fused with the forward Thomas pass, solved in place
+            Wj = W[j]
+            y = 0.0
+            for i in range(nx):
+                s = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
+                y = (s - Wj[i, 0] * y) * Wj[i, 1]
+                ej[i] = y
+            for i in range(nx - 2, -1, -1):
+                ej[i] -= Wj[i, 2] * ej[i + 1]
+        else:
+            x = np.empty(nx)
+            for i in range(nx):
+                x[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
+            _band_solve(W[j], Lm[j], piv[j], nx, b, x)
+            for i in range(nx):
+                ej[i] = x[i]
+
+
+@njit(cache=True, parallel=True)
+def _residual_op_yd(B0, ym, yp, b, rhs, e, out):
+    """out = rhs - A e with the y-coupling of centre entries ym, yp."""
+    ny, nx = e.shape
+    nb = 2 * b + 1
+    for j in prange(ny):
+        ej = e[j]
+        B0j = B0[j]
+        ymj = ym[j]
+        ypj = yp[j]
+        fm = 1.0 if j > 0 else 0.0
+        fp = 1.0 if j < ny - 1 else 0.0
+        em = e[j - 1] if j > 0 else e[j]
+        ep = e[j + 1] if j < ny - 1 else e[j]
+        oj = out[j]
+        rj = rhs[j]
+        for i in range(nx):
+            s = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
+            if i >= b and i < nx - b:
+                for k in range(nb):
+                    s -= B0j[i, k] * ej[i + k - b]
+            else:
+                for k in range(nb):
+                    col = i + k - b
+                    if col >= 0 and col < nx:
+                        s -= B0j[i, k] * ej[col]
+            oj[i] = s
+
+
 # ============================================================================ physics kernels
 # Internal arrays are (ny, nx): one contiguous row per x-line.
 
@@ -823,10 +890,12 @@ _lcp_lines_s = njit(cache=True)(_lcp_lines.py_func)
 _zebra_sweep_tri_s = njit(cache=True)(_zebra_sweep_tri.py_func)
 _residual_op_tri_s = njit(cache=True)(_residual_op_tri.py_func)
 _galerkin_tri_s = njit(cache=True)(_galerkin_tri.py_func)
+_zebra_sweep_yd_s = njit(cache=True)(_zebra_sweep_yd.py_func)
+_residual_op_yd_s = njit(cache=True)(_residual_op_yd.py_func)
 
 
 class _Level:
-    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny", "par")
+    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny", "par", "ym", "yp", "yd")
 
     def __init__(self, ny, nx, b):
         nb = 2 * b + 1
@@ -844,6 +913,9 @@ class _Level:
         self.rhs = np.zeros((ny, nx))
         self.e = np.zeros((ny, nx))
         self.res = np.zeros((ny, nx))
+        self.ym = None  # centre-only y-coupling (Bm[:, :, b], Bp[:, :, b]), used while yd, see setup
+        self.yp = None
+        self.yd = False
 
 
 class _Multigrid:
@@ -861,13 +933,22 @@ class _Multigrid:
     def fine(self):
         return self.levels[0]
 
-    def setup(self, coarse=True):
+    def setup(self, coarse=True, ydiag=False):
         """Factor the fine level (B0, Bm, Bp, mask already filled) and build the coarse ones
         (``coarse=False`` keeps the previous coarse levels: a slightly stale coarse operator
-        only slows the correction, the fine level defines the solution)."""
+        only slows the correction, the fine level defines the solution).  ``ydiag``: the fine
+        Bm, Bp hold their centre entries only (as _assemble writes them); the fine sweeps and
+        residuals then read those alone, until ``fine_changed``."""
         b = self.b
         L0 = self.levels[0]
         (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv)
+        if ydiag:
+            if L0.ym is None:
+                L0.ym = np.empty(L0.mask.shape)
+                L0.yp = np.empty(L0.mask.shape)
+            L0.ym[...] = L0.Bm[:, :, b]
+            L0.yp[...] = L0.Bp[:, :, b]
+        L0.yd = bool(ydiag)
         if not coarse:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
@@ -879,14 +960,27 @@ class _Multigrid:
                                                        lc.mask)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
 
+    def fine_changed(self, factored=False):
+        """The fine B0, Bm, Bp were rewritten: the fine kernels read the bands again, unless
+        ``factored`` (they hold the operator of the last setup again)."""
+        L0 = self.levels[0]
+        L0.yd = factored and L0.ym is not None
+
     def residual(self, L, rhs, e, out):
         """out = rhs - A_L e on level L."""
-        if self.b == 1:
+        if L.yd:
+            (_residual_op_yd if L.par else _residual_op_yd_s)(L.B0, L.ym, L.yp, self.b, rhs, e, out)
+        elif self.b == 1:
             (_residual_op_tri if L.par else _residual_op_tri_s)(L.B0, L.Bm, L.Bp, rhs, e, out)
         else:
             (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, out)
 
     def _smooth(self, L, rhs, e, order=(0, 1)):
+        if L.yd:
+            k = _zebra_sweep_yd if L.par else _zebra_sweep_yd_s
+            for c in order:
+                k(L.W, L.Lm, L.piv, L.ym, L.yp, self.b, rhs, e, c)
+            return
         if self.b == 1:
             k = _zebra_sweep_tri if L.par else _zebra_sweep_tri_s
             for c in order:
@@ -1329,6 +1423,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
         k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
         # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the
         # preconditioner uses now: the convergence test (residual_tol) and the active set
@@ -1404,7 +1499,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
         same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
         if not (linear and same):
-            mg.setup()
+            mg.setup(ydiag=True)  # _assemble couples the y-neighbours by their centre entries only
+        else:
+            mg.fine_changed(factored=True)
         fixed_prev = fixed
         if rigid:
             def lin_solve(bvec, xvec, ref=None, rtol=mg_rtol):

@@ -497,3 +497,51 @@ def test_multigrid_reads_the_bands_again_after_the_fine_operator_changed():
     mg.fine_changed(factored=True)  # the caller vouches the factored operator is current
     mg.residual(L0, rhs, e, out)
     np.testing.assert_allclose(out, old, rtol=1e-13)
+
+
+def test_fused_newton_kernels_equal_their_numpy_formulas():
+    # b = 1 assembles the Poiseuille operator alone (_assemble's Couette and squeeze entries
+    # vanish without compressibility and deflection); the residual measure, the active set
+    # and the step are fused loops of the formulas in the module docstring
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(11)
+    ny, nx = 8, 13
+    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1))
+    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx))
+    rho = np.full((ny, nx), 850.0)
+    h = rng.uniform(1e-6, 2e-6, (ny, nx))
+    gen = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
+    poi = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
+    R._assemble(Axf, Ayf, rho, np.zeros((ny, nx)), h, h, np.zeros(1), 0, -0.9, 1e-5, 1e-3, 50.0, 1, *gen)
+    R._assemble_pois(Axf, Ayf, 1e-5, 1e-3, *poi)
+    for a, t in zip(gen, poi):
+        np.testing.assert_array_equal(t, a)
+    pcav, amb = -1.0, 0.5
+    p = rng.uniform(-1.0, 3.0, (ny, nx))
+    F = rng.standard_normal((ny, nx))
+    diag = rng.uniform(1.0, 2.0, (ny, nx))
+    interior = np.zeros((ny, nx), dtype=bool)
+    interior[1:-1, 1:-1] = True
+    interior[3, 4] = False
+    rows = np.zeros((ny, 3))
+    R._phi_rows(p, F, diag, interior, pcav, rows)
+    phi = np.where(interior, np.minimum(p - pcav, F / diag), 0.0)
+    assert rows[:, 0].max() == np.abs(phi).max() and rows[:, 1].max() == p.max() and not rows[:, 2].any()
+    F_bad = F.copy()
+    F_bad[2, 2] = np.nan
+    R._phi_rows(p, F_bad, diag, interior, pcav, rows)
+    assert rows[:, 2].sum() == 1
+    ps, Fs = p + 0.1, F - 0.2
+    fixed = np.empty((ny, nx), dtype=bool)
+    dpA = np.empty((ny, nx))
+    R._active_set(ps, Fs, F, diag, interior, pcav, fixed, dpA, rows)
+    want = ~interior | ((ps - pcav) < Fs / diag)
+    np.testing.assert_array_equal(fixed, want)
+    np.testing.assert_array_equal(dpA, np.where(want & interior, pcav - ps, 0.0))
+    assert 0 < want.sum() < want.size and rows[:, 2].max() == np.abs(np.where(want, 0.0, F)).max()
+    dp = rng.standard_normal((ny, nx))
+    p_new = np.empty((ny, nx))
+    R._take_step(p, dp, 0.7, pcav, amb, interior, p_new, rows)
+    ref_new = np.where(interior, np.maximum(p + 0.7 * dp, pcav), amb)
+    np.testing.assert_array_equal(p_new, ref_new)
+    assert rows[:, 0].max() == np.abs(ref_new - p).max() and rows[:, 1].max() == ref_new.max()

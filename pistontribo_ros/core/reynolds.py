@@ -686,6 +686,104 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp,
 
 
 @njit(cache=True, parallel=True)
+def _assemble_pois(Axf, Ayf, dx, dy, B0, Bm, Bp, diag):
+    """_assemble for b = 1 (rigid, incompressible: drho = 0 and no deflection, so the Couette
+    and squeeze terms have no pressure derivative): the Poiseuille operator alone."""
+    ny, nx = B0.shape[0], B0.shape[1]
+    idx2 = 1.0 / (dx * dx)
+    idy2 = 1.0 / (dy * dy)
+    for j in prange(ny):
+        for i in range(nx):
+            for k in range(3):
+                B0[j, i, k] = 0.0
+                Bm[j, i, k] = 0.0
+                Bp[j, i, k] = 0.0
+            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                B0[j, i, 1] = 1.0
+                diag[j, i] = 1.0
+                continue
+            d = (Axf[j, i] + Axf[j, i - 1]) * idx2 + (Ayf[j, i] + Ayf[j - 1, i]) * idy2
+            B0[j, i, 1] = d
+            B0[j, i, 2] = -Axf[j, i] * idx2
+            B0[j, i, 0] = -Axf[j, i - 1] * idx2
+            Bp[j, i, 1] = -Ayf[j, i] * idy2
+            Bm[j, i, 1] = -Ayf[j - 1, i] * idy2
+            diag[j, i] = d
+
+
+@njit(cache=True, parallel=True)
+def _phi_rows(p, F, diag_s, interior, pcav, rows):
+    """Row maxima for the residual measure: rows[j] = (max |min(p - p_cav, F / J_ii)| over the
+    interior nodes, max p, count of non-finite F)."""
+    ny, nx = p.shape
+    for j in prange(ny):
+        a = 0.0
+        pm = -np.inf
+        bad = 0.0
+        for i in range(nx):
+            pv = p[j, i]
+            if pv > pm:
+                pm = pv
+            f = F[j, i]
+            if not np.isfinite(f):
+                bad += 1.0
+            if interior[j, i]:
+                v = min(pv - pcav, f / diag_s[j, i])
+                v = abs(v)
+                if v > a:
+                    a = v
+        rows[j, 0] = a
+        rows[j, 1] = pm
+        rows[j, 2] = bad
+
+
+@njit(cache=True, parallel=True)
+def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, rows):
+    """Semismooth active set: fixed = not interior or p - p_cav < F / J_ii (at the swept state
+    ps, Fs); dpA = the step p_cav - ps on the fixed interior nodes (0 elsewhere); rows[j, 2] =
+    max |F| over the free nodes of line j (F before the sweep)."""
+    ny, nx = ps.shape
+    for j in prange(ny):
+        a = 0.0
+        for i in range(nx):
+            f = (not interior[j, i]) or (ps[j, i] - pcav < Fs[j, i] / diag_s[j, i])
+            fixed[j, i] = f
+            if f:
+                dpA[j, i] = pcav - ps[j, i] if interior[j, i] else 0.0
+            else:
+                dpA[j, i] = 0.0
+                v = abs(F[j, i])
+                if v > a:
+                    a = v
+        rows[j, 2] = a
+
+
+@njit(cache=True, parallel=True)
+def _take_step(p, dp, om, pcav, amb, interior, p_new, rows):
+    """p_new = max(p + om dp, p_cav) (p = ambient off the interior); rows[j] = (max |p_new - p|,
+    max p_new) of line j."""
+    ny, nx = p.shape
+    for j in prange(ny):
+        a = 0.0
+        pm = -np.inf
+        for i in range(nx):
+            if interior[j, i]:
+                v = p[j, i] + om * dp[j, i]
+                if v < pcav:
+                    v = pcav
+            else:
+                v = amb
+            d = abs(v - p[j, i])
+            if d > a:
+                a = d
+            if v > pm:
+                pm = v
+            p_new[j, i] = v
+        rows[j, 0] = a
+        rows[j, 1] = pm
+
+
+@njit(cache=True, parallel=True)
 def _apply_mask(fixed, b, B0, Bm, Bp, mask):
     ny, nx, nb = B0.shape
     for j in prange(ny):
@@ -891,6 +989,10 @@ _zebra_sweep_tri_s = njit(cache=True)(_zebra_sweep_tri.py_func)
 _residual_op_tri_s = njit(cache=True)(_residual_op_tri.py_func)
 _galerkin_tri_s = njit(cache=True)(_galerkin_tri.py_func)
 _zebra_sweep_yd_s = njit(cache=True)(_zebra_sweep_yd.py_func)
+_assemble_pois_s = njit(cache=True)(_assemble_pois.py_func)
+_phi_rows_s = njit(cache=True)(_phi_rows.py_func)
+_active_set_s = njit(cache=True)(_active_set.py_func)
+_take_step_s = njit(cache=True)(_take_step.py_func)
 _residual_op_yd_s = njit(cache=True)(_residual_op_yd.py_func)
 
 
@@ -1318,7 +1420,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if ambient_mask is not None:
         interior &= ~np.ascontiguousarray(vent.T)
         p[~interior] = amb
-    boundary = ~interior
     gp_fixed = None
     if dtinv:
         hp_t = np.ascontiguousarray(h_prev.T)
@@ -1334,6 +1435,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
+    k_assemble_pois = _assemble_pois if par else _assemble_pois_s
+    k_phi_rows = _phi_rows if par else _phi_rows_s
+    k_active_set = _active_set if par else _active_set_s
+    k_take_step = _take_step if par else _take_step_s
+    rows = np.zeros((ny, 3))
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
     dP = np.zeros((ny, nx)) if line_lcp else None
     L0 = mg.fine
@@ -1379,39 +1485,38 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     loads = np.zeros(len(regions))
     res_norm = math.inf
     for it in range(max_iter + 1):
-        # ----- state at the current iterate
+        # ----- state at the current iterate (a linear problem's film, density, viscosity and
+        # face conductances do not depend on p: kept from the first iteration)
         if not rigid:
             elastic._deflect_t(p, w_t)
-        h = hr + w_t
-        for k in range(len(regions)):
-            h = h + offsets[k] * masks[k]
-        # Edge nodes (p = ambient) are a cut through a continuous film - for a ring, the
-        # other side's half of the same ring - where the one-sided pressure field under-
-        # estimates the deflection; their film is taken no thinner than at the interior
-        # neighbour (it only enters the Reynolds equation through the edge faces).
-        h[0, :] = np.maximum(h[0, :], h[1, :])
-        h[-1, :] = np.maximum(h[-1, :], h[-2, :])
-        h[:, 0] = np.maximum(h[:, 0], h[:, 1])
-        h[:, -1] = np.maximum(h[:, -1], h[:, -2])
-        # the film must be positive where the Reynolds equation is solved (interior nodes)
-        h_raw = h
-        hmin_raw = float(h[1:-1, 1:-1].min())
-        h = np.maximum(h, h_floor)
-        rho = lubricant.density(p)
-        eta = lubricant.viscosity(p)
-        drho = lubricant.ddensity_dp(p)
-        g = rho * h
-        if dtinv:
-            gp = gp_fixed if gp_fixed is not None else rho * hp_t
-            hs = h if gp_fixed is not None else h - hp_t
-        else:
-            gp = zero_gp
-            hs = zero_gp
-        k_faces(rho, h, eta, Axf, Ayf)
+        if not (linear and it > 0):
+            h = hr + w_t
+            for k in range(len(regions)):
+                h = h + offsets[k] * masks[k]
+            # Edge nodes (p = ambient) are a cut through a continuous film - for a ring, the
+            # other side's half of the same ring - where the one-sided pressure field under-
+            # estimates the deflection; their film is taken no thinner than at the interior
+            # neighbour (it only enters the Reynolds equation through the edge faces).
+            h[0, :] = np.maximum(h[0, :], h[1, :])
+            h[-1, :] = np.maximum(h[-1, :], h[-2, :])
+            h[:, 0] = np.maximum(h[:, 0], h[:, 1])
+            h[:, -1] = np.maximum(h[:, -1], h[:, -2])
+            # the film must be positive where the Reynolds equation is solved (interior nodes)
+            h_raw = h
+            hmin_raw = float(h[1:-1, 1:-1].min())
+            h = np.maximum(h, h_floor)
+            rho = lubricant.density(p)
+            eta = lubricant.viscosity(p)
+            drho = lubricant.ddensity_dp(p)
+            g = rho * h
+            if dtinv:
+                gp = gp_fixed if gp_fixed is not None else rho * hp_t
+                hs = h if gp_fixed is not None else h - hp_t
+            else:
+                gp = zero_gp
+                hs = zero_gp
+            k_faces(rho, h, eta, Axf, Ayf)
         k_residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F)
-        if not np.all(np.isfinite(F)):
-            message = f"diverged at iteration {it}: non-finite Reynolds residual"
-            break
         if not rigid:
             # Effective influence: near field along the line exactly; the rest of the
             # deflection that a smooth pressure change over the pressurised zone produces
@@ -1422,7 +1527,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             K = K_near.copy()
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
-        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        if b == 1:
+            k_assemble_pois(Axf, Ayf, dx, dy, L0.B0, L0.Bm, L0.Bp, diag)
+        else:
+            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
         mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
         # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the
@@ -1432,10 +1540,13 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         diag_s = diag
         if not rigid and ein_far != _EIN_FAR:
             diag_s = diag + ((_EIN_FAR - ein_far) * lump) * (u * wself + dtinv) * rho * interior
-        pscale = max(float(p.max()) - pcav, 1.0)
-        phi = np.minimum(p - pcav, F / diag_s)
-        phi[boundary] = 0.0
-        res_norm = float(np.abs(phi).max()) / pscale
+        k_phi_rows(p, F, diag_s, interior, pcav, rows)
+        if rows[:, 2].any():
+            message = f"diverged at iteration {it}: non-finite Reynolds residual"
+            break
+        p_max = float(rows[:, 1].max())
+        pscale = max(p_max - pcav, 1.0)
+        res_norm = float(rows[:, 0].max()) / pscale
         loads = np.array([float(np.sum(p * area * m)) for m in masks])
         load_err = float(np.max(np.abs(loads - targets) / np.maximum(np.abs(targets), 1e-3))) if regions else 0.0
         history.append((res_norm, pchange, load_err, nit_linear))
@@ -1467,7 +1578,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             Fs = np.empty_like(F)
             mg.residual(L0, F, -dP, Fs)
         # ----- active set of the semismooth Newton step
-        fixed = boundary | ((ps - pcav) < Fs / diag_s)
+        fixed = np.empty((ny, nx), dtype=bool)
+        dpA = np.empty((ny, nx))
+        k_active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, rows)
         # Growth of the pressurised set: the pointwise active-set rule frees only the node
         # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
         # diverging gap may have to advance many nodes.  Near such a boundary
@@ -1483,13 +1596,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if it < _FRONT_EXTEND_ITERS and not line_lcp:
             k_source(p, g, gp, u, dx, dtinv, S)
             k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
-            fixed = fixed & ~(spec_buf & interior)
-        dpA = np.where(fixed & interior, pcav - ps, 0.0)
+            release = spec_buf & interior
+            fixed &= ~release
+            dpA[release] = 0.0
         if np.any(dpA):
             mg.residual(L0, -Fs, dpA, rhs)
         else:
             np.negative(Fs, out=rhs)
-        rhs[fixed] = 0.0
+        np.copyto(rhs, 0.0, where=fixed)
         # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
         # smooths and computes residuals with the masked operator).  A linear problem
         # (constant coefficients) keeps its factorisation when the active set is unchanged.
@@ -1522,7 +1636,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             forcing = mg_rtol
             if linear and math.isfinite(pchange):
                 forcing = min(0.1, max(mg_rtol, 0.1 * tol / max(pchange, 1e-300)))
-            lin_solve(rhs, e, float(np.abs(np.where(fixed, 0.0, F)).max()), forcing)
+            lin_solve(rhs, e, float(rows[:, 2].max()), forcing)  # max |F| on the free nodes
         else:
             lin_solve(rhs, e)
         if ein_auto and not rigid:
@@ -1605,14 +1719,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # trust region: one step may at most triple the peak pressure above p_cav (guards the
         # piezoviscous Newton against run-away spikes that lock a node with eta -> inf)
         om = omega
-        pk = float(p.max()) - pcav
-        dmax = float(dp.max())
-        if not linear and pk > 0.0 and dmax > 2.0 * pk:
-            om = omega * 2.0 * pk / dmax
-        p_new = p + om * dp
-        np.maximum(p_new, pcav, out=p_new)
-        p_new[boundary] = amb
-        pchange = float(np.abs(p_new - p).max()) / max(float(p_new.max()) - pcav, 1.0)
+        if not linear:
+            pk = p_max - pcav
+            dmax = float(dp.max())
+            if pk > 0.0 and dmax > 2.0 * pk:
+                om = omega * 2.0 * pk / dmax
+        p_new = np.empty((ny, nx))
+        k_take_step(p, dp, om, pcav, amb, interior, p_new, rows)
+        pchange = float(rows[:, 0].max()) / max(float(rows[:, 1].max()) - pcav, 1.0)
         p = p_new
         offsets = offsets + om * dc
 

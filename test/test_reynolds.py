@@ -545,3 +545,32 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     ref_new = np.where(interior, np.maximum(p + 0.7 * dp, pcav), amb)
     np.testing.assert_array_equal(p_new, ref_new)
     assert rows[:, 0].max() == np.abs(ref_new - p).max() and rows[:, 1].max() == ref_new.max()
+
+
+@pytest.mark.parametrize("b", [2, 4])
+def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b):
+    # the multigrid smoother's exact line solver: banded LU with partial pivoting; the lines
+    # are not diagonally dominant (random signs, small diagonal), so rows are swapped, and
+    # every line must match a dense solve
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(b)
+    ny, nx, nb = 4, 40, 2 * b + 1
+    B0 = rng.uniform(-1.0, 1.0, (ny, nx, nb))
+    B0[:, :, b] *= 0.05
+    W = np.zeros((ny, nx, 3 * b + 1))
+    Lm = np.zeros((ny, nx, b))
+    piv = np.zeros((ny, nx), dtype=np.int64)
+    R._factor_lines(B0, b, W, Lm, piv)
+    swap = piv - np.arange(nx)[None, :]
+    assert swap.any() and swap.max() <= b and swap.min() >= 0
+    for j in range(ny):
+        A = np.zeros((nx, nx))
+        for i in range(nx):
+            for k in range(nb):
+                col = i + k - b
+                if 0 <= col < nx:
+                    A[i, col] = B0[j, i, k]
+        rhs = rng.standard_normal(nx)
+        x = rhs.copy()
+        R._band_solve(W[j], Lm[j], piv[j], nx, b, x)
+        np.testing.assert_allclose(x, np.linalg.solve(A, rhs), rtol=1e-9, atol=1e-9 * np.abs(x).max())

@@ -98,6 +98,7 @@ from __future__ import annotations
 
 import math
 import threading
+import types
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -970,30 +971,47 @@ def _line_conv(v, K, r, out):
 # Serial twins of the parallel kernels for small levels: a parallel region costs a thread
 # hand-off, which dominates on coarse levels (and on a loaded machine).
 _PAR_MIN_NODES = 60_000
-_zebra_sweep_s = njit(cache=True)(_zebra_sweep.py_func)
-_residual_op_s = njit(cache=True)(_residual_op.py_func)
-_restrict_s = njit(cache=True)(_restrict.py_func)
-_prolong_add_s = njit(cache=True)(_prolong_add.py_func)
-_galerkin_s = njit(cache=True)(_galerkin.py_func)
-_factor_lines_s = njit(cache=True)(_factor_lines.py_func)
-_faces_s = njit(cache=True)(_faces.py_func)
-_residual_s = njit(cache=True)(_residual.py_func)
-_assemble_s = njit(cache=True)(_assemble.py_func)
-_apply_mask_s = njit(cache=True)(_apply_mask.py_func)
-_source_s = njit(cache=True)(_source.py_func)
-_front_extend_s = njit(cache=True)(_front_extend.py_func)
-_apply_dh_s = njit(cache=True)(_apply_dh.py_func)
-_line_conv_s = njit(cache=True)(_line_conv.py_func)
-_lcp_lines_s = njit(cache=True)(_lcp_lines.py_func)
-_zebra_sweep_tri_s = njit(cache=True)(_zebra_sweep_tri.py_func)
-_residual_op_tri_s = njit(cache=True)(_residual_op_tri.py_func)
-_galerkin_tri_s = njit(cache=True)(_galerkin_tri.py_func)
-_zebra_sweep_yd_s = njit(cache=True)(_zebra_sweep_yd.py_func)
-_assemble_pois_s = njit(cache=True)(_assemble_pois.py_func)
-_phi_rows_s = njit(cache=True)(_phi_rows.py_func)
-_active_set_s = njit(cache=True)(_active_set.py_func)
-_take_step_s = njit(cache=True)(_take_step.py_func)
-_residual_op_yd_s = njit(cache=True)(_residual_op_yd.py_func)
+
+
+def _serial_twin(kernel):
+    """A serial njit copy of a parallel kernel, cached under its own name.
+
+    numba's on-disk cache keys a function by its qualified name, source line, signature and
+    bytecode, not by the ``parallel`` option: a twin compiled from the same function object
+    shares the parallel kernel's cache entry, and every later process loaded one compiled
+    version for both (measured: the 'parallel' 1800x180 zebra sweep ran on one thread, 127 ms
+    per 100 half sweeps with 1 or 2 threads, 71 ms freshly compiled with 2)."""
+    f = kernel.py_func
+    g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_s", f.__defaults__, f.__closure__)
+    g.__qualname__ = f.__qualname__ + "_s"
+    g.__module__ = f.__module__
+    return njit(cache=True)(g)
+
+
+_zebra_sweep_s = _serial_twin(_zebra_sweep)
+_residual_op_s = _serial_twin(_residual_op)
+_restrict_s = _serial_twin(_restrict)
+_prolong_add_s = _serial_twin(_prolong_add)
+_galerkin_s = _serial_twin(_galerkin)
+_factor_lines_s = _serial_twin(_factor_lines)
+_faces_s = _serial_twin(_faces)
+_residual_s = _serial_twin(_residual)
+_assemble_s = _serial_twin(_assemble)
+_apply_mask_s = _serial_twin(_apply_mask)
+_source_s = _serial_twin(_source)
+_front_extend_s = _serial_twin(_front_extend)
+_apply_dh_s = _serial_twin(_apply_dh)
+_line_conv_s = _serial_twin(_line_conv)
+_lcp_lines_s = _serial_twin(_lcp_lines)
+_zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
+_residual_op_tri_s = _serial_twin(_residual_op_tri)
+_galerkin_tri_s = _serial_twin(_galerkin_tri)
+_zebra_sweep_yd_s = _serial_twin(_zebra_sweep_yd)
+_assemble_pois_s = _serial_twin(_assemble_pois)
+_phi_rows_s = _serial_twin(_phi_rows)
+_active_set_s = _serial_twin(_active_set)
+_take_step_s = _serial_twin(_take_step)
+_residual_op_yd_s = _serial_twin(_residual_op_yd)
 
 
 class _Level:

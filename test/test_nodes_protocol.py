@@ -123,8 +123,10 @@ def test_signal_stops_a_lubrication_node_in_the_middle_of_a_solve(ros_env, tmp_p
         assert time.time() - t1 < 5.0
     finally:
         stop_all(procs.values())
+    text = log.read_text()
     if sig == signal.SIGTERM:  # (SIGINT may instead raise KeyboardInterrupt in the solve: same exit)
-        assert "shutdown requested: solve of step 3 iteration 0 stopped" in log.read_text()
+        assert "shutdown requested: solve of step 3 iteration 0 stopped" in text
+    assert "Failed to publish log message to rosout" not in text, text[-2000:]
 
 
 def test_missing_side_at_startup_is_named(ros_env, tmp_path):

@@ -26,6 +26,7 @@ polls the context); the unfinished solve publishes nothing and the node exits.
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import rclpy
@@ -227,7 +228,14 @@ class LubricationNode(Node):
 
     def _interrupted(self, what):
         """Shutdown requested (Ctrl-C / SIGTERM) while solving: nothing is published for it."""
-        self.get_logger().info(f"{self.side} side: shutdown requested: {what} stopped")
+        text = f"{self.side} side: shutdown requested: {what} stopped"
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:
+            # the signal shut the context down with the node's /rosout publisher: rclpy's logger
+            # would add 'Failed to publish log message to rosout'; the console line alone, in
+            # rcutils' default format
+            print(f"[INFO] [{time.time():.9f}] [{self.get_logger().name}]: {text}", file=sys.stderr, flush=True)
         if not self.done_future.done():
             self.done_future.set_result("interrupted")
 

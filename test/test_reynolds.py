@@ -371,7 +371,7 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     from pistontribo_ros.core import reynolds as R
     sfx = "_s" if serial else ""
     k = {n: getattr(R, n + sfx) for n in ("_zebra_sweep", "_zebra_sweep_tri", "_residual_op", "_residual_op_tri",
-                                          "_galerkin", "_galerkin_tri", "_factor_lines", "_apply_mask")}
+                                          "_factor_lines", "_apply_mask")}
     rng = np.random.default_rng(7)
     ny, nx, b = 11, 17, 1
     B0 = -rng.uniform(0.1, 1.0, (ny, nx, 3))
@@ -400,13 +400,6 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     k["_residual_op"](B0, Bm, Bp, b, rhs, e_gen, r_gen)
     k["_residual_op_tri"](B0, Bm, Bp, rhs, e_gen, r_tri)
     np.testing.assert_allclose(r_tri, r_gen, rtol=1e-13, atol=1e-13)
-    nyc = (ny - 1) // 2 + 1
-    coarse = [np.zeros((nyc, nx, 3)) for _ in range(6)] + [np.zeros((nyc, nx)), np.zeros((nyc, nx))]
-    k["_galerkin"](B0, Bm, Bp, mask, b, *coarse[0:3], coarse[6])
-    k["_galerkin_tri"](B0, Bm, Bp, mask, *coarse[3:6], coarse[7])
-    for a, t in zip(coarse[0:3] + [coarse[6]], coarse[3:6] + [coarse[7]]):
-        np.testing.assert_array_equal(t, a)
-    assert 0.0 < coarse[7].mean() < 1.0  # some coarse nodes fixed, some free
 
 
 @pytest.mark.parametrize("b", [1, 3])
@@ -574,3 +567,49 @@ def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b):
         x = rhs.copy()
         R._band_solve(W[j], Lm[j], piv[j], nx, b, x)
         np.testing.assert_allclose(x, np.linalg.solve(A, rhs), rtol=1e-9, atol=1e-9 * np.abs(x).max())
+
+
+def _dense(B0, Bm, Bp, b):
+    ny, nx, nb = B0.shape
+    A = np.zeros((ny * nx, ny * nx))
+    for j in range(ny):
+        for i in range(nx):
+            for k in range(nb):
+                col = i + k - b
+                if not 0 <= col < nx:
+                    continue
+                for dj, B in ((0, B0), (-1, Bm), (1, Bp)):
+                    if 0 <= j + dj < ny:
+                        A[j * nx + i, (j + dj) * nx + col] += B[j, i, k]
+    return A
+
+
+@pytest.mark.parametrize("b", [1, 2])
+@pytest.mark.parametrize("serial", [False, True])
+def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial):
+    # coarse line J = fine line 2J, linear interpolation in y, no correction on fixed fine
+    # nodes: the banded coarse operator equals P^T A P densely built; a coarse node left with
+    # no coupling is fixed (identity row)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(17 + b)
+    ny, nx, nb = 9, 10, 2 * b + 1
+    B0, Bm, Bp = (rng.uniform(-1.0, 1.0, (ny, nx, nb)) for _ in range(3))
+    mask = (rng.uniform(size=(ny, nx)) > 0.35).astype(float)
+    mask[:, 3] = 0.0  # a column fixed on every line: its coarse nodes keep no coupling
+    nyc = (ny - 1) // 2 + 1
+    C0, Cm, Cp = (np.zeros((nyc, nx, nb)) for _ in range(3))
+    maskc = np.zeros((nyc, nx))
+    (R._galerkin_s if serial else R._galerkin)(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc)
+    P = np.zeros((ny * nx, nyc * nx))
+    for j in range(ny):
+        for i in range(nx):
+            for J, w in ([(j // 2, 1.0)] if j % 2 == 0 else [((j - 1) // 2, 0.5), ((j + 1) // 2, 0.5)]):
+                P[j * nx + i, J * nx + i] = w * mask[j, i]
+    ref = P.T @ _dense(B0, Bm, Bp, b) @ P
+    got = _dense(C0, Cm, Cp, b)
+    free = maskc.ravel() > 0
+    assert not free[3::nx].any() and free.sum() > nyc * nx // 2
+    np.testing.assert_allclose(got[np.ix_(free, free)], ref[np.ix_(free, free)], rtol=1e-13, atol=1e-13)
+    fixed = np.flatnonzero(~free)
+    np.testing.assert_array_equal(got[fixed], np.eye(nyc * nx)[fixed])
+    assert not got[np.ix_(free, ~free)].any() and not ref[:, ~free].any()

@@ -257,18 +257,38 @@ def _residual_op(B0, Bm, Bp, b, rhs, e, out):
             out[j, i] = s
 
 
+@njit(cache=True)
+def _gal_acc(C, Bs, mj, mjp, ww, nx, b):
+    """C[i, k] += ww m_j[i] Bs[i, k] m_jp[i + k - b]: one fine line's coupling to line jp,
+    weighted by the interpolation weights of both lines (b = 1 unrolled)."""
+    for i in range(nx):
+        mi = mj[i] * ww
+        if mi == 0.0:
+            continue
+        if b == 1:
+            if i > 0:
+                C[i, 0] += Bs[i, 0] * mi * mjp[i - 1]
+            C[i, 1] += Bs[i, 1] * mi * mjp[i]
+            if i < nx - 1:
+                C[i, 2] += Bs[i, 2] * mi * mjp[i + 1]
+            continue
+        for k in range(2 * b + 1):
+            col = i + k - b
+            if col >= 0 and col < nx:
+                C[i, k] += Bs[i, k] * mi * mjp[col]
+
+
 @njit(cache=True, parallel=True)
 def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
     """Coarse operator R A P for linear interpolation in y (coarse line J = fine line 2J),
-    P weighted by the fine mask (fixed fine nodes receive no correction)."""
+    P weighted by the fine mask (fixed fine nodes receive no correction); a coarse node with
+    no coupling left is fixed (identity row, maskc = 0)."""
     nyf, nx, nb = B0.shape
     nyc = C0.shape[0]
     for J in prange(nyc):
-        for i in range(nx):
-            for k in range(nb):
-                C0[J, i, k] = 0.0
-                Cm[J, i, k] = 0.0
-                Cp[J, i, k] = 0.0
+        C0[J, :, :] = 0.0
+        Cm[J, :, :] = 0.0
+        Cp[J, :, :] = 0.0
         for cj in range(-1, 2):
             j = 2 * J + cj
             if j < 0 or j >= nyf:
@@ -278,8 +298,8 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
                 jp = j + dj
                 if jp < 0 or jp >= nyf:
                     continue
-                # coarse parents of jp
-                for q in range(2):
+                Bs = B0[j] if dj == 0 else (Bm[j] if dj < 0 else Bp[j])
+                for q in range(2):  # coarse parents of jp
                     if jp % 2 == 0:
                         if q == 1:
                             break
@@ -288,35 +308,11 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
                     else:
                         Jp = (jp - 1) // 2 + q
                         wjp = 0.5
-                    if Jp < 0 or Jp >= nyc:
-                        continue
                     dJ = Jp - J
-                    if dJ < -1 or dJ > 1:
+                    if Jp >= nyc or dJ < -1 or dJ > 1:
                         continue
-                    ww = wj * wjp
-                    for i in range(nx):
-                        mi = mask[j, i]
-                        if mi == 0.0:
-                            continue
-                        for k in range(nb):
-                            col = i + k - b
-                            if col < 0 or col >= nx:
-                                continue
-                            if dj == 0:
-                                a = B0[j, i, k]
-                            elif dj < 0:
-                                a = Bm[j, i, k]
-                            else:
-                                a = Bp[j, i, k]
-                            if a == 0.0:
-                                continue
-                            v = a * mi * mask[jp, col] * ww
-                            if dJ == 0:
-                                C0[J, i, k] += v
-                            elif dJ < 0:
-                                Cm[J, i, k] += v
-                            else:
-                                Cp[J, i, k] += v
+                    Ct = C0[J] if dJ == 0 else (Cm[J] if dJ < 0 else Cp[J])
+                    _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
         for i in range(nx):
             if C0[J, i, b] == 0.0:
                 for k in range(nb):
@@ -362,10 +358,23 @@ def _prolong_add(ec, mask, e):
             e[j, i] += v
 
 
-# Tridiagonal-line (b = 1: rigid, incompressible) twins of _zebra_sweep, _residual_op and
-# _galerkin: the same arithmetic with the band loops unrolled and the edge tests taken out of
-# the inner loop (the generic kernels spend most of their time on those branches: a fine
-# 1800x180 zebra sweep 3.2 ms -> 0.95 ms).  test_reynolds checks each against its generic twin.
+# Tridiagonal-line (b = 1: rigid, incompressible) twins of _zebra_sweep and _residual_op (and
+# the b = 1 branch of _gal_acc): the same arithmetic with the band loops unrolled and the edge
+# tests taken out of the inner loop (the generic kernels spend most of their time on those
+# branches: a fine 1800x180 zebra sweep 3.2 ms -> 0.95 ms).  test_reynolds checks each twin
+# against its generic kernel.
+
+@njit(cache=True)
+def _nbr_lines(e, j):
+    """Lines j - 1 and j + 1 of e with their weights 1, or 0 where the line is missing (the
+    kernels then multiply line j itself by 0 instead of testing in the inner loop)."""
+    ny = e.shape[0]
+    fm = 1.0 if j > 0 else 0.0
+    fp = 1.0 if j < ny - 1 else 0.0
+    em = e[j - 1] if j > 0 else e[j]
+    ep = e[j + 1] if j < ny - 1 else e[j]
+    return fm, fp, em, ep
+
 
 @njit(cache=True)
 def _tri_row_gather(r, Bmj, Bpj, em, ep, fm, fp, i, nx):
@@ -391,10 +400,7 @@ def _zebra_sweep_tri(W, Bm, Bp, rhs, e, color):
         rj = rhs[j]
         Bmj = Bm[j]
         Bpj = Bp[j]
-        fm = 1.0 if j > 0 else 0.0
-        fp = 1.0 if j < ny - 1 else 0.0
-        em = e[j - 1] if j > 0 else e[j]
-        ep = e[j + 1] if j < ny - 1 else e[j]
+        fm, fp, em, ep = _nbr_lines(e, j)
         y = (_tri_row_gather(rj[0], Bmj, Bpj, em, ep, fm, fp, 0, nx)) * Wj[0, 1]
         ej[0] = y
         for i in range(1, nx - 1):
@@ -419,10 +425,7 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out):
         B0j = B0[j]
         Bmj = Bm[j]
         Bpj = Bp[j]
-        fm = 1.0 if j > 0 else 0.0
-        fp = 1.0 if j < ny - 1 else 0.0
-        em = e[j - 1] if j > 0 else e[j]
-        ep = e[j + 1] if j < ny - 1 else e[j]
+        fm, fp, em, ep = _nbr_lines(e, j)
         oj = out[j]
         rj = rhs[j]
         for i in (0, nx - 1):
@@ -436,65 +439,6 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out):
             oj[i] = rj[i] - (B0j[i, 0] * ej[i - 1] + B0j[i, 1] * ej[i] + B0j[i, 2] * ej[i + 1]) \
                 - (Bmj[i, 0] * em[i - 1] + Bmj[i, 1] * em[i] + Bmj[i, 2] * em[i + 1]) * fm \
                 - (Bpj[i, 0] * ep[i - 1] + Bpj[i, 1] * ep[i] + Bpj[i, 2] * ep[i + 1]) * fp
-
-
-@njit(cache=True)
-def _gal_acc(C, Bs, mj, mjp, ww, nx):
-    """C[i, k] += ww m_j[i] Bs[i, k] m_jp[i + k - 1] (one fine line's coupling to line jp)."""
-    for i in range(nx):
-        mi = mj[i] * ww
-        if mi == 0.0:
-            continue
-        if i > 0:
-            C[i, 0] += Bs[i, 0] * mi * mjp[i - 1]
-        C[i, 1] += Bs[i, 1] * mi * mjp[i]
-        if i < nx - 1:
-            C[i, 2] += Bs[i, 2] * mi * mjp[i + 1]
-
-
-@njit(cache=True, parallel=True)
-def _galerkin_tri(B0, Bm, Bp, mask, C0, Cm, Cp, maskc):
-    """_galerkin for b = 1."""
-    nyf, nx, nb = B0.shape
-    nyc = C0.shape[0]
-    for J in prange(nyc):
-        C0[J, :, :] = 0.0
-        Cm[J, :, :] = 0.0
-        Cp[J, :, :] = 0.0
-        for cj in range(-1, 2):
-            j = 2 * J + cj
-            if j < 0 or j >= nyf:
-                continue
-            wj = 1.0 if cj == 0 else 0.5
-            for dj in range(-1, 2):
-                jp = j + dj
-                if jp < 0 or jp >= nyf:
-                    continue
-                Bs = B0[j] if dj == 0 else (Bm[j] if dj < 0 else Bp[j])
-                for q in range(2):
-                    if jp % 2 == 0:
-                        if q == 1:
-                            break
-                        Jp = jp // 2
-                        wjp = 1.0
-                    else:
-                        Jp = (jp - 1) // 2 + q
-                        wjp = 0.5
-                    dJ = Jp - J
-                    if Jp >= nyc or dJ < -1 or dJ > 1:
-                        continue
-                    Ct = C0[J] if dJ == 0 else (Cm[J] if dJ < 0 else Cp[J])
-                    _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx)
-        for i in range(nx):
-            if C0[J, i, 1] == 0.0:
-                for k in range(nb):
-                    C0[J, i, k] = 0.0
-                    Cm[J, i, k] = 0.0
-                    Cp[J, i, k] = 0.0
-                C0[J, i, 1] = 1.0
-                maskc[J, i] = 0.0
-            else:
-                maskc[J, i] = 1.0
 
 
 # Fine-level twins of _zebra_sweep / _residual_op for a y-coupling with the centre entry only
@@ -513,10 +457,7 @@ def _zebra_sweep_yd(W, Lm, piv, ym, yp, b, rhs, e, color):
         rj = rhs[j]
         ymj = ym[j]
         ypj = yp[j]
-        fm = 1.0 if j > 0 else 0.0
-        fp = 1.0 if j < ny - 1 else 0.0
-        em = e[j - 1] if j > 0 else e[j]
-        ep = e[j + 1] if j < ny - 1 else e[j]
+        fm, fp, em, ep = _nbr_lines(e, j)
         if b == 1:  # gather fused with the forward Thomas pass, solved in place
             Wj = W[j]
             y = 0.0
@@ -545,10 +486,7 @@ def _residual_op_yd(B0, ym, yp, b, rhs, e, out):
         B0j = B0[j]
         ymj = ym[j]
         ypj = yp[j]
-        fm = 1.0 if j > 0 else 0.0
-        fp = 1.0 if j < ny - 1 else 0.0
-        em = e[j - 1] if j > 0 else e[j]
-        ep = e[j + 1] if j < ny - 1 else e[j]
+        fm, fp, em, ep = _nbr_lines(e, j)
         oj = out[j]
         rj = rhs[j]
         for i in range(nx):
@@ -1005,7 +943,6 @@ _line_conv_s = _serial_twin(_line_conv)
 _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
 _residual_op_tri_s = _serial_twin(_residual_op_tri)
-_galerkin_tri_s = _serial_twin(_galerkin_tri)
 _zebra_sweep_yd_s = _serial_twin(_zebra_sweep_yd)
 _assemble_pois_s = _serial_twin(_assemble_pois)
 _phi_rows_s = _serial_twin(_phi_rows)
@@ -1072,12 +1009,7 @@ class _Multigrid:
         if not coarse:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
-            if b == 1:
-                (_galerkin_tri if lf.par else _galerkin_tri_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, lc.B0, lc.Bm, lc.Bp,
-                                                               lc.mask)
-            else:
-                (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp,
-                                                       lc.mask)
+            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
 
     def fine_changed(self, factored=False):

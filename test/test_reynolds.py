@@ -493,8 +493,8 @@ def test_multigrid_reads_the_bands_again_after_the_fine_operator_changed():
 
 
 def test_fused_newton_kernels_equal_their_numpy_formulas():
-    # b = 1 assembles the Poiseuille operator alone (_assemble's Couette and squeeze entries
-    # vanish without compressibility and deflection); the residual measure, the active set
+    # b = 1 assembles the Poiseuille operator alone (pois_only: _assemble's Couette and
+    # squeeze entries vanish without compressibility and deflection); the residual measure, the active set
     # and the step are fused loops of the formulas in the module docstring
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(11)
@@ -506,7 +506,7 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     gen = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
     poi = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
     R._assemble(Axf, Ayf, rho, np.zeros((ny, nx)), h, h, np.zeros(1), 0, -0.9, 1e-5, 1e-3, 50.0, 1, *gen)
-    R._assemble_pois(Axf, Ayf, 1e-5, 1e-3, *poi)
+    R._assemble(Axf, Ayf, rho, np.zeros((ny, nx)), h, h, np.zeros(1), 0, -0.9, 1e-5, 1e-3, 50.0, 1, *poi, True)
     for a, t in zip(gen, poi):
         np.testing.assert_array_equal(t, a)
     pcav, amb = -1.0, 0.5

@@ -467,13 +467,10 @@ def _zebra_sweep_yd(W, Lm, piv, ym, yp, b, rhs, e, color):
                 ej[i] = y
             for i in range(nx - 2, -1, -1):
                 ej[i] -= Wj[i, 2] * ej[i + 1]
-        else:
-            x = np.empty(nx)
+        else:  # gathered into e[j] (its own gather reads only the neighbour lines), solved in place
             for i in range(nx):
-                x[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
-            _band_solve(W[j], Lm[j], piv[j], nx, b, x)
-            for i in range(nx):
-                ej[i] = x[i]
+                ej[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
+            _band_solve(W[j], Lm[j], piv[j], nx, b, ej)
 
 
 @njit(cache=True, parallel=True)
@@ -580,8 +577,11 @@ def _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp, diag):
-    """Unmasked EIN Jacobian rows of the interior nodes (identity rows on the edges)."""
+def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp, diag, pois_only=False):
+    """Unmasked EIN Jacobian rows of the interior nodes (identity rows on the edges).
+
+    ``pois_only``: the Poiseuille operator alone - the whole Jacobian when the Couette and
+    squeeze terms have no pressure derivative (rigid, incompressible: drho = 0, K = 0)."""
     ny, nx = rho.shape
     idx2 = 1.0 / (dx * dx)
     idy2 = 1.0 / (dy * dy)
@@ -603,6 +603,9 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp,
             B0[j, i, b - 1] -= Axf[j, i - 1] * idx2
             Bp[j, i, b] -= Ayf[j, i] * idy2
             Bm[j, i, b] -= Ayf[j - 1, i] * idy2
+            if pois_only:
+                diag[j, i] = B0[j, i, b]
+                continue
             nm = _couette_weights(i, nx, u, dx, ms, ws)
             for q in range(nm):
                 m = ms[q]
@@ -622,32 +625,6 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp,
                     if n >= 0 and n < nx and s >= -b and s <= b:
                         B0[j, i, s + b] += dtinv * rho[j, i] * K[s + r]
             diag[j, i] = B0[j, i, b]
-
-
-@njit(cache=True, parallel=True)
-def _assemble_pois(Axf, Ayf, dx, dy, B0, Bm, Bp, diag):
-    """_assemble for b = 1 (rigid, incompressible: drho = 0 and no deflection, so the Couette
-    and squeeze terms have no pressure derivative): the Poiseuille operator alone."""
-    ny, nx = B0.shape[0], B0.shape[1]
-    idx2 = 1.0 / (dx * dx)
-    idy2 = 1.0 / (dy * dy)
-    for j in prange(ny):
-        for i in range(nx):
-            for k in range(3):
-                B0[j, i, k] = 0.0
-                Bm[j, i, k] = 0.0
-                Bp[j, i, k] = 0.0
-            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
-                B0[j, i, 1] = 1.0
-                diag[j, i] = 1.0
-                continue
-            d = (Axf[j, i] + Axf[j, i - 1]) * idx2 + (Ayf[j, i] + Ayf[j - 1, i]) * idy2
-            B0[j, i, 1] = d
-            B0[j, i, 2] = -Axf[j, i] * idx2
-            B0[j, i, 0] = -Axf[j, i - 1] * idx2
-            Bp[j, i, 1] = -Ayf[j, i] * idy2
-            Bm[j, i, 1] = -Ayf[j - 1, i] * idy2
-            diag[j, i] = d
 
 
 @njit(cache=True, parallel=True)
@@ -944,7 +921,6 @@ _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
 _residual_op_tri_s = _serial_twin(_residual_op_tri)
 _zebra_sweep_yd_s = _serial_twin(_zebra_sweep_yd)
-_assemble_pois_s = _serial_twin(_assemble_pois)
 _phi_rows_s = _serial_twin(_phi_rows)
 _active_set_s = _serial_twin(_active_set)
 _take_step_s = _serial_twin(_take_step)
@@ -1385,7 +1361,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
-    k_assemble_pois = _assemble_pois if par else _assemble_pois_s
     k_phi_rows = _phi_rows if par else _phi_rows_s
     k_active_set = _active_set if par else _active_set_s
     k_take_step = _take_step if par else _take_step_s
@@ -1477,10 +1452,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             K = K_near.copy()
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
-        if b == 1:
-            k_assemble_pois(Axf, Ayf, dx, dy, L0.B0, L0.Bm, L0.Bp, diag)
-        else:
-            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+        # b = 1 (rigid, incompressible): the Couette and squeeze terms have no pressure derivative
+        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
         mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
         # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the

@@ -654,9 +654,9 @@ def _phi_rows(p, F, diag_s, interior, pcav, rows):
 
 
 @njit(cache=True, parallel=True)
-def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, rows):
+def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, fmax):
     """Semismooth active set: fixed = not interior or p - p_cav < F / J_ii (at the swept state
-    ps, Fs); dpA = the step p_cav - ps on the fixed interior nodes (0 elsewhere); rows[j, 2] =
+    ps, Fs); dpA = the step p_cav - ps on the fixed interior nodes (0 elsewhere); fmax[j] =
     max |F| over the free nodes of line j (F before the sweep)."""
     ny, nx = ps.shape
     for j in prange(ny):
@@ -671,7 +671,7 @@ def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, rows):
                 v = abs(F[j, i])
                 if v > a:
                     a = v
-        rows[j, 2] = a
+        fmax[j] = a
 
 
 @njit(cache=True, parallel=True)
@@ -1364,7 +1364,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_phi_rows = _phi_rows if par else _phi_rows_s
     k_active_set = _active_set if par else _active_set_s
     k_take_step = _take_step if par else _take_step_s
-    rows = np.zeros((ny, 3))
+    rows = np.zeros((ny, 3))  # per-line reductions of _phi_rows and _take_step
+    free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
     dP = np.zeros((ny, nx)) if line_lcp else None
     L0 = mg.fine
@@ -1503,7 +1504,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # ----- active set of the semismooth Newton step
         fixed = np.empty((ny, nx), dtype=bool)
         dpA = np.empty((ny, nx))
-        k_active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, rows)
+        k_active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, free_fmax)
         # Growth of the pressurised set: the pointwise active-set rule frees only the node
         # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
         # diverging gap may have to advance many nodes.  Near such a boundary
@@ -1559,7 +1560,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             forcing = mg_rtol
             if linear and math.isfinite(pchange):
                 forcing = min(0.1, max(mg_rtol, 0.1 * tol / max(pchange, 1e-300)))
-            lin_solve(rhs, e, float(rows[:, 2].max()), forcing)  # max |F| on the free nodes
+            lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
         else:
             lin_solve(rhs, e)
         if ein_auto and not rigid:

@@ -25,6 +25,7 @@ reference in tests and in the naive bench solver.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import scipy.fft as sfft
@@ -83,6 +84,7 @@ class ElasticInfluence:
         self.dx_m, self.dy_m = float(dx_m), float(dy_m)
         self.reduced_modulus_Pa = float(reduced_modulus_Pa) if not self.rigid else math.inf
         self.workers = int(workers)
+        self._tls = threading.local()  # per-thread FFT buffer of _deflect_t
         mx = np.arange(-(self.nx - 1), self.nx) * self.dx_m
         my = np.arange(-(self.ny - 1), self.ny) * self.dy_m
         if self.rigid:
@@ -172,13 +174,21 @@ class ElasticInfluence:
             out_t[...] = 0.0
             return out_t
         # rows beyond ny of the padded pressure are zero: real transform along x on the ny
-        # rows only, then along y with zero padding; the inverse keeps only ny rows.
+        # rows only, then along y over a buffer whose rows beyond ny are zero; the inverse
+        # keeps only ny rows.  The y padding is written into a kept buffer: scipy.fft's own
+        # zero padding (n=) copied the half-spectrum and made the forward y transform cost
+        # 10-13 ms instead of 3 ms at 1800x180 (whole deflection 24-28 -> 11-12 ms).
         wk = self.workers
-        q = sfft.fft(sfft.rfft(p_t, n=self._sx, axis=1, workers=wk), n=self._sy, axis=0,
-                     overwrite_x=True, workers=wk)
+        buf = getattr(self._tls, "buf", None)
+        if buf is None:
+            buf = self._tls.buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=complex)
+        ny = self.ny
+        buf[:ny] = sfft.rfft(p_t, n=self._sx, axis=1, workers=wk)
+        buf[ny:] = 0.0
+        q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
         q *= self._kf_t
-        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)[: self.ny]
-        w = sfft.irfft(q, n=self._sx, axis=1, workers=wk)
+        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
+        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
         out_t[...] = w[:, : self.nx]
         return out_t
 

@@ -486,6 +486,18 @@ def _residual_op_yd(B0, ym, yp, b, rhs, e, out):
         fm, fp, em, ep = _nbr_lines(e, j)
         oj = out[j]
         rj = rhs[j]
+        if b == 1:  # tridiagonal line, the edge tests out of the inner loop
+            for i in range(1, nx - 1):
+                oj[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i] \
+                    - (B0j[i, 0] * ej[i - 1] + B0j[i, 1] * ej[i] + B0j[i, 2] * ej[i + 1])
+            for i in (0, nx - 1):
+                s = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i] - B0j[i, 1] * ej[i]
+                if i > 0:
+                    s -= B0j[i, 0] * ej[i - 1]
+                if i < nx - 1:
+                    s -= B0j[i, 2] * ej[i + 1]
+                oj[i] = s
+            continue
         for i in range(nx):
             s = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
             if i >= b and i < nx - b:

@@ -614,3 +614,53 @@ def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial
     fixed = np.flatnonzero(~free)
     np.testing.assert_array_equal(got[fixed], np.eye(nyc * nx)[fixed])
     assert not got[np.ix_(free, ~free)].any() and not ref[:, ~free].any()
+
+
+@pytest.mark.parametrize("serial", [False, True])
+def test_fgmres_solves_the_full_influence_newton_system(serial):
+    # the elastic Newton step: J = J_EIN + dF/dh (K - K_near) with the far field through the
+    # FFT; GMRES (V-cycle of J_EIN as preconditioner) must return x with |J x - b| at the
+    # tolerance it reports, checked against J built densely from the direct-summation kernel
+    from pistontribo_ros.core import reynolds as R
+    from pistontribo_ros.core.elastic import deflection_direct
+    rng = np.random.default_rng(11)
+    nx, ny, dx, dy, Ep = 40, 9, 2e-5, 4e-4, 1e11
+    r, u, dtinv = 2, 3.0, 0.0
+    b = r + 2
+    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    K = el.near_field(r)
+    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1)) * 1e-12
+    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx)) * 1e-12
+    rho = rng.uniform(800.0, 900.0, (ny, nx))
+    drho = rng.uniform(0.0, 1e-7, (ny, nx))
+    h = rng.uniform(1e-6, 2e-6, (ny, nx))
+    mg = R._Multigrid(ny, nx, b)
+    L0 = mg.fine
+    diag = np.zeros((ny, nx))
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+    fixed = rng.uniform(size=(ny, nx)) < 0.2
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+    mg.setup(ydiag=True)
+    rhs = rng.standard_normal((ny, nx)) * (~fixed)
+    x = np.empty((ny, nx))
+    nit, ratio = R._fgmres(mg, rhs, x, el, K, r, rho, u, dx, dtinv, L0.mask, 1e-10, 60, par=not serial)
+    # dense J column by column: masked EIN rows + dF/dh of the deflection beyond the near field
+    n = nx * ny
+    J = np.zeros((n, n))
+    zero = np.zeros((ny, nx))
+    out = np.empty((ny, nx))
+    for c in range(n):
+        v = np.zeros((ny, nx))
+        v.flat[c] = 1.0
+        mg.residual(L0, zero, v, out)
+        w = deflection_direct(v.T, dx, dy, Ep).T
+        near = np.zeros((ny, nx))
+        R._line_conv(v, K, r, near)
+        dh = np.zeros((ny, nx))
+        R._apply_dh(w - near, rho, u, dx, dtinv, L0.mask, dh)
+        J[:, c] = (dh - out).ravel()
+    true_ratio = np.linalg.norm(J @ x.ravel() - rhs.ravel()) / np.linalg.norm(rhs)
+    assert nit < 60 and ratio <= 1e-10
+    assert true_ratio <= 1e-8  # FFT against direct summation (1e-10 relative) and rounding
+    np.testing.assert_allclose(x.ravel(), np.linalg.solve(J, rhs.ravel()), rtol=1e-6, atol=1e-8 * np.abs(x).max())

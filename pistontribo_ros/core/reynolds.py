@@ -1071,38 +1071,36 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
 
     Operator: J v = J_EIN v + dF/dh . (w(v) - K_EIN * v): the banded EIN Jacobian plus the
     far-field deflection through the FFT.  Preconditioner: one multigrid V-cycle of J_EIN.
-    Returns (iterations, final relative residual estimate |g_k| / |b|)."""
+    The Krylov basis and the preconditioned vectors live in two preallocated stacks, and each
+    new vector is orthogonalised by classical Gram-Schmidt done twice (CGS2: two pairs of
+    matrix-vector products over the stack instead of a Python loop of dot products and
+    updates that allocate).  Returns (iterations, final relative residual estimate |g_k| / |b|)."""
     ny, nx = b.shape
+    n = ny * nx
     L0 = mg.fine
     tmp = np.zeros((ny, nx))
     wv = np.zeros((ny, nx))
     near = np.zeros((ny, nx))
-    dh = np.zeros((ny, nx))
     Jv = np.zeros((ny, nx))
-
     k_conv, k_dh = (_line_conv, _apply_dh) if par else (_line_conv_s, _apply_dh_s)
     zero = np.zeros((ny, nx))
 
-    def apply_J(v):
-        mg.residual(L0, zero, v, Jv)
-        out = -Jv
+    def apply_J(v, out):
+        mg.residual(L0, zero, v, Jv)  # Jv = -J_EIN v
         elastic._deflect_t(v, wv)
         k_conv(v, K, r, near)
-        np.subtract(wv, near, out=dh)
-        k_dh(dh, rho, u, dx, dtinv, mask, tmp)
-        return out + tmp
-
-    def precond(v):
-        z = np.zeros((ny, nx))
-        mg.vcycle(0, v, z)
-        return z
+        np.subtract(wv, near, out=wv)
+        k_dh(wv, rho, u, dx, dtinv, mask, tmp)
+        np.subtract(tmp, Jv, out=out)
 
     x[...] = 0.0
     bn = float(np.linalg.norm(b))
     if bn == 0.0:
         return 0, 0.0
-    V = [b / bn]
-    Z = []
+    V = np.empty((maxit + 1, ny, nx))
+    Z = np.zeros((maxit, ny, nx))  # the V-cycle starts from e = 0
+    Vf = V.reshape(maxit + 1, n)
+    np.multiply(b, 1.0 / bn, out=V[0])
     H = np.zeros((maxit + 1, maxit))
     g = np.zeros(maxit + 1)
     g[0] = bn
@@ -1110,13 +1108,17 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     sn = np.zeros(maxit)
     k_used = 0
     for k in range(maxit):
-        z = precond(V[k])
-        Z.append(z)
-        w = apply_J(z)
-        for i in range(k + 1):
-            H[i, k] = float(np.vdot(V[i], w))
-            w = w - H[i, k] * V[i]
-        H[k + 1, k] = float(np.linalg.norm(w))
+        mg.vcycle(0, V[k], Z[k])
+        apply_J(Z[k], V[k + 1])
+        w = Vf[k + 1]
+        Vk = Vf[: k + 1]
+        h = Vk @ w
+        w -= h @ Vk
+        h2 = Vk @ w
+        w -= h2 @ Vk
+        H[: k + 1, k] = h + h2
+        hn = float(np.linalg.norm(w))
+        H[k + 1, k] = hn
         for i in range(k):
             t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]
             H[i + 1, k] = -sn[i] * H[i, k] + cs[i] * H[i + 1, k]
@@ -1132,17 +1134,13 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
         g[k + 1] = -sn[k] * g[k]
         g[k] = cs[k] * g[k]
         k_used = k + 1
-        if abs(g[k + 1]) <= rtol * bn or H[k + 1 - 1, k] == 0.0:
+        if abs(g[k + 1]) <= rtol * bn or hn == 0.0:
             break
-        nv = float(np.linalg.norm(w))
-        if nv == 0.0:
-            break
-        V.append(w / nv)
+        w *= 1.0 / hn
     if k_used == 0:
         return 0, 1.0
     y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
-    for i in range(k_used):
-        x += y[i] * Z[i]
+    x += (y @ Z[:k_used].reshape(k_used, n)).reshape(ny, nx)
     return k_used, abs(g[k_used]) / bn
 
 

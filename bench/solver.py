@@ -17,7 +17,7 @@ iteration (elastic: full Newton with the dense direct-summation influence matrix
 Jacobian, numpy.linalg.solve) and the deflection by direct summation, run where it fits.
 
 Usage: python bench/solver.py [--quick] [--repeats N] [--mesh NXxNY ...] [--tol T] [--residual-tol R]
-                              [--kind rigid|elastic]
+                              [--kind rigid|elastic] [--no-naive]
 
 ``--tol`` / ``--residual-tol`` are the solver's eq. 24 pressure-change and residual criteria
 (default 1e-5 for both, the solver's default; the shipped config runs at 1e-3 / 1e-2).
@@ -160,7 +160,7 @@ def timed(fn, repeats):
     return statistics.median(walls), statistics.median(cpus), out
 
 
-def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_tol=None):
+def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_tol=None, naive=True):
     x, y, dx, dy = grid(nx, ny)
     lub = lub_iso if kind == "rigid" else lub_ehl
     el = None if kind == "rigid" else ElasticInfluence(nx, ny, dx, dy, Ep)
@@ -194,7 +194,7 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
     tracemalloc.stop()
     out = dict(wall=wall, cpu=cpu, nit=res.nit, lin=res.nit_linear, ok=res.success, load=res.load_N, peak=peak,
                hmin=res.min_film_m, pmax=float(res.p_Pa.max()))
-    if nx * ny <= NAIVE_MAX_NODES[kind]:
+    if naive and nx * ny <= NAIVE_MAX_NODES[kind]:
         h = hbase + 20e-9 * np.cos(y / RP)[None, :]
         t = time.perf_counter()
         pn, nit_n = naive_solve(h, dx, dy, U, lub, Ep if kind != "rigid" else None, p0=p_prev, tol=tol)
@@ -213,6 +213,7 @@ def main(argv=None):
     ap.add_argument("--kind", action="append", choices=("rigid", "elastic"), help="repeatable; default both")
     ap.add_argument("--tol", type=float, default=1e-5, help="eq. 24 pressure-change criterion")
     ap.add_argument("--residual-tol", type=float, default=None, help="residual criterion (default: --tol)")
+    ap.add_argument("--no-naive", action="store_true", help="skip the naive reference (bench/ab.py)")
     args = ap.parse_args(argv)
     meshes = MESHES[:2] if args.quick else MESHES
     if args.mesh:
@@ -232,7 +233,8 @@ def main(argv=None):
         print(f"{'mesh':>10} {'nodes':>7} {'wall ms':>9} {'cpu ms':>9} {'nit':>4} {'lin':>4} {'ok':>3} "
               f"{'load N':>8} {'hmin um':>8} {'pmax MPa':>9} {'peak MB':>8} {'naive ms':>9} {'ratio':>7} {'dload':>8}")
         for nx, ny in meshes:
-            r = bench_case(nx, ny, kind, args.repeats, lub_iso, lub_ehl, Ep, args.tol, args.residual_tol)
+            r = bench_case(nx, ny, kind, args.repeats, lub_iso, lub_ehl, Ep, args.tol, args.residual_tol,
+                           naive=not args.no_naive)
             rows[(kind, nx * ny)] = r
             nv = r.get("naive")
             print(f"{nx:>5}x{ny:<4} {nx * ny:>7} {1e3 * r['wall']:>9.1f} {1e3 * r['cpu']:>9.1f} {r['nit']:>4} {r['lin']:>4} "

@@ -1,0 +1,48 @@
+"""bench/ab.py reads bench/solver.py's own table (a format change must fail here, not in an A/B run)."""
+import importlib.util
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _ab():
+    spec = importlib.util.spec_from_file_location("bench_ab", os.path.join(ROOT, "bench", "ab.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_ab_parses_the_rows_solver_py_prints():
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "solver.py"), "--no-naive", "--repeats", "1",
+                          "--mesh", "40x7", "--mesh", "60x9", "--kind", "rigid"],
+                         capture_output=True, text=True, check=True, timeout=300).stdout
+    rows = list(_ab().parse_bench(out))
+    assert [(k, m) for k, m, *_ in rows] == [("rigid", "40x7"), ("rigid", "60x9")]
+    for _, _, wall, nit, lin, ok, load in rows:
+        assert wall > 0 and nit >= 1 and lin >= 1 and ok and load > 0
+    table = [ln for ln in out.splitlines() if ab_row(ln)]
+    assert len(table) == 2 and all(ln.split()[-3:] == ["-", "-", "-"] for ln in table)  # --no-naive: no reference
+
+
+def ab_row(line):
+    return _ab().ROW.match(line) is not None
+
+
+def test_ab_alternates_abba_and_summarises_each_case():
+    ab = _ab()
+    seen = []
+
+    def fake_run(tree, bench_args):
+        seen.append(tree)
+        w = 10.0 if tree == "a" else 5.0
+        return [("rigid", "40x7", w, 2, 4, True, 1.0)]
+
+    ab.run_bench = fake_run
+    res = {"A": [], "B": []}
+    for side, rows in ab.alternate({"A": "a", "B": "b"}, 3, []):
+        res[side].append(rows)
+    assert seen == ["a", "b", "b", "a", "a", "b"]
+    (line,) = list(ab.summarise(res))
+    assert "B/A 0.500" in line and "2/4 2/4 2/4" in line

@@ -3,9 +3,10 @@
 Timings on this machine spread by about +-15 % between back-to-back processes of the same
 code, and a change can move the iteration counts of the bench's own warm-start states while
 leaving those of another script's states alone.  So a change is judged here: the base
-revision is checked out into a temporary git worktree, and ``bench/solver.py --no-naive`` runs
-in it and in this checkout (the working tree, uncommitted edits included) in the order
-A B B A A B ... (drift cancels), on the same cases.  Printed per case: the median wall ms of
+revision is checked out into a temporary git worktree, and this checkout's ``bench/solver.py
+--no-naive`` (copied into the worktree, so both sides run the same cases with their own
+``pistontribo_ros``) runs against it and against this checkout (the working tree, uncommitted
+edits included) in the order A B B A A B ... (drift cancels).  Printed per case: the median wall ms of
 each side over the runs with its range, the ratio B / A, and the Newton / linear iterations
 of each run (they must agree for a pure speed change).
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -43,8 +45,10 @@ def parse_bench(text):
 
 
 def run_bench(tree, bench_args):
-    """Run tree/bench/solver.py --no-naive with bench_args; return its parsed rows."""
-    cmd = [sys.executable, os.path.join(tree, "bench", "solver.py"), "--no-naive", *bench_args]
+    """Run the bench script in tree/bench (it imports tree's pistontribo_ros) with --no-naive and
+    bench_args; return its parsed rows."""
+    script = os.path.join(tree, "bench", "solver.py" if tree == ROOT else "_ab_solver.py")
+    cmd = [sys.executable, script, "--no-naive", *bench_args]
     done = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"bench failed in {tree} (exit {done.returncode}):\n{done.stderr[-2000:]}")
@@ -108,6 +112,7 @@ def main(argv=None):
         wt = os.path.join(tmp, "base")
         subprocess.run(["git", "worktree", "add", "--detach", "-q", wt, args.base], cwd=ROOT, check=True)
         try:
+            shutil.copyfile(os.path.join(HERE, "solver.py"), os.path.join(wt, "bench", "_ab_solver.py"))
             print(f"# A = {args.base} ({rev.stdout.strip()}, worktree), B = this checkout ({ROOT}); "
                   f"{args.runs} runs per side, alternated; load average {os.getloadavg()[0]:.2f} at start", flush=True)
             results = {"A": [], "B": []}

@@ -139,26 +139,6 @@ def test_reynolds_boundary_tail_of_a_conformal_film_takes_few_newton_steps():
     assert 0.2 < res.cavitated_fraction < 0.8  # a real free boundary in the domain
 
 
-@pytest.mark.parametrize("elastic, max_nit", [(False, 60), (True, 15)])
-def test_reynolds_tail_of_a_conformal_compressible_film_grows_by_line_not_by_node(elastic, max_nit):
-    """The same skirt-like film with the piezo-viscous, compressible oil (band Jacobian, b > 1:
-    no projected line step) and optionally an elastic liner (E' = 80.8 GPa): the active set
-    grows by the projected line sweep's prediction of each line's boundary, not by one node a
-    line and iteration.  Cold start to 1e-9: 102 -> 45 Newton iterations rigid, 47 -> 10
-    elastic (497 -> 78 GMRES) with the analytic front predictor before."""
-    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
-    x = np.linspace(0.0, lx, nx)
-    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
-    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
-    lub = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=True, compressible=True)
-    el = ElasticInfluence(nx, ny, x[1] - x[0], y[1] - y[0], 8.08e10) if elastic else None
-    res = solve_reynolds(h, x[1] - x[0], y[1] - y[0], -0.95, lub, elastic=el, tol=1e-9, residual_tol=1e-9,
-                         max_iter=300)
-    assert res.success, res.message
-    assert res.nit <= max_nit
-    assert 0.15 < res.cavitated_fraction < 0.8
-
-
 # ----------------------------------------------------------------------------- EHL
 
 @pytest.fixture(scope="module")

@@ -112,6 +112,7 @@ from .lubricant import Lubricant
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
+_FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
 
@@ -758,10 +759,8 @@ def _source(p, g, gp, u, dx, dtinv, S):
 
 
 @njit(cache=True, parallel=True)
-def _lcp_release(p, dP, pc, F, out):
-    """Mark the cavitated nodes that the projected line sweep (dP) puts under pressure, walking
-    from each front node (cavitated, F < 0, next to a pressurised node) into the cavitated zone
-    while the sweep's pressure stays above pc."""
+def _front_extend(p, pc, F, S, Axf, dx, out):
+    """Mark cavitated nodes within the predicted distance of a Reynolds boundary."""
     ny, nx = p.shape
     for j in prange(ny):
         for i in range(nx):
@@ -772,10 +771,17 @@ def _lcp_release(p, dP, pc, F, out):
             if p[j, i] <= pc:
                 continue
             for sgn in (-1, 1):
-                k = i + sgn
-                if k <= 0 or k >= nx - 1 or p[j, k] > pc or F[j, k] >= 0.0:
+                nb = i + sgn
+                if nb <= 0 or nb >= nx - 1 or p[j, nb] > pc or S[j, nb] <= 0.0 or F[j, nb] >= 0.0:
                     continue
-                while k > 0 and k < nx - 1 and p[j, k] <= pc and p[j, k] + dP[j, k] > pc:
+                A = Axf[j, i] if sgn > 0 else Axf[j, i - 1]
+                a = S[j, nb] / (2.0 * A)
+                m = int(math.floor(math.sqrt((p[j, i] - pc) / a) / dx))
+                m = min(m, nx)
+                k = nb
+                for _ in range(m):
+                    if k <= 0 or k >= nx - 1:
+                        break
                     out[j, k] = True
                     k += sgn
 
@@ -802,7 +808,7 @@ def _bs_line(a, d, c, q, free, z):
 
 
 @njit(cache=True, parallel=True)
-def _lcp_lines(B0, Bm, Bp, b, F, p, pcav, free_ok, up_high, color, dP):
+def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
     """Projected x-line relaxation of the linearised complementarity problem (tridiagonal
     line Jacobian, b = 1) on the lines j = color, color + 2, ... (in parallel).
 
@@ -831,19 +837,16 @@ def _lcp_lines(B0, Bm, Bp, b, F, p, pcav, free_ok, up_high, color, dP):
                 q[i] = z0
                 continue
             g = F[j, i]
-            if j > 0:
-                g += Bm[j, i, b] * dP[j - 1, i]
-            if j < ny - 1:
-                g += Bp[j, i, b] * dP[j + 1, i]
-            # b > 1: the band beyond the first neighbours lumped onto them (row sums kept)
-            am = 0.0
-            cp = 0.0
-            for k in range(b - 1):
-                am += B0[j, i, k]
-                cp += B0[j, i, 2 * b - k]
-            a[i] = B0[j, i, b - 1] + am if i > 0 else 0.0
-            d[i] = B0[j, i, b] + (am if i == 0 else 0.0) + (cp if i == nx - 1 else 0.0)
-            c[i] = B0[j, i, b + 1] + cp if i < nx - 1 else 0.0
+            for k in range(3):
+                col = i + k - 1
+                if col >= 0 and col < nx:
+                    if j > 0:
+                        g += Bm[j, i, k] * dP[j - 1, col]
+                    if j < ny - 1:
+                        g += Bp[j, i, k] * dP[j + 1, col]
+            a[i] = B0[j, i, 0] if i > 0 else 0.0
+            d[i] = B0[j, i, 1]
+            c[i] = B0[j, i, 2] if i < nx - 1 else 0.0
             s = d[i] * z0 - g
             if i > 0:
                 s += a[i] * (p[j, i - 1] - pcav)
@@ -923,7 +926,7 @@ _residual_s = _serial_twin(_residual)
 _assemble_s = _serial_twin(_assemble)
 _apply_mask_s = _serial_twin(_apply_mask)
 _source_s = _serial_twin(_source)
-_lcp_release_s = _serial_twin(_lcp_release)
+_front_extend_s = _serial_twin(_front_extend)
 _apply_dh_s = _serial_twin(_apply_dh)
 _line_conv_s = _serial_twin(_line_conv)
 _lcp_lines_s = _serial_twin(_lcp_lines)
@@ -1363,7 +1366,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s
     k_apply_mask = _apply_mask if par else _apply_mask_s
-    k_lcp_release = _lcp_release if par else _lcp_release_s
+    k_source = _source if par else _source_s
+    k_front_extend = _front_extend if par else _front_extend_s
     k_apply_dh = _apply_dh if par else _apply_dh_s
     k_line_conv = _line_conv if par else _line_conv_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
@@ -1373,7 +1377,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     rows = np.zeros((ny, 3))  # per-line reductions of _phi_rows and _take_step
     free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
-    dP = np.zeros((ny, nx))
+    dP = np.zeros((ny, nx)) if line_lcp else None
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     Axf = np.zeros((ny, nx - 1))
@@ -1411,6 +1415,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     omega = 1.0
     prev_merit = math.inf
     fixed_prev = None
+    S = np.zeros((ny, nx))
     spec_buf = np.zeros((ny, nx), dtype=bool)
     nit = 0
     loads = np.zeros(len(regions))
@@ -1502,7 +1507,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if line_lcp:
             dP.fill(0.0)
             for color in (0, 1):
-                k_lcp_lines(L0.B0, L0.Bm, L0.Bp, b, F, p, pcav, interior, u < 0.0, color, dP)
+                k_lcp_lines(L0.B0, L0.Bm, L0.Bp, F, p, pcav, interior, u < 0.0, color, dP)
             ps = p + dP
             Fs = np.empty_like(F)
             mg.residual(L0, F, -dP, Fs)
@@ -1510,25 +1515,21 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         fixed = np.empty((ny, nx), dtype=bool)
         dpA = np.empty((ny, nx))
         k_active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, free_fmax)
-        # Growth of the pressurised set (b > 1): the pointwise active-set rule frees only the
-        # node next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in
-        # a diverging gap may have to advance many nodes (at the paper's 1800x180, a cold ring-
-        # pack solve advanced ~700 front nodes an iteration for 45 iterations).  The projected
-        # line sweep of the b = 1 path, run on each line's tridiagonal part (the band beyond
-        # the first neighbours lumped onto them), predicts where each line's boundary goes; the
-        # cavitated nodes it puts under pressure, walking from a front node the pointwise rule
-        # itself asks to grow (F < 0), are freed, and the Newton step with the whole Jacobian
-        # re-activates those that come out below p_cav.  Only the active set is taken from it:
-        # taken as part of the step (tridiagonal part alone, no lumping), its dP changed the
-        # pressure by 0.73 of the peak on the warm elastic bench case and the solve stalled.
-        # (This replaces an analytic boundary-distance predictor, used in the first 5 iterations
-        # only, because near convergence it overshot into a limit cycle: the ring-pack solve
-        # above took 61 Newton iterations with it, 84 with it on in every iteration, 25 now.)
-        if not line_lcp:
-            dP.fill(0.0)
-            for color in (0, 1):
-                k_lcp_lines(L0.B0, L0.Bm, L0.Bp, b, F, p, pcav, interior, u < 0.0, color, dP)
-            k_lcp_release(p, dP, pcav, F, spec_buf)
+        # Growth of the pressurised set: the pointwise active-set rule frees only the node
+        # next to the free set per iteration, while a Reynolds (p = dp/dx = 0) boundary in a
+        # diverging gap may have to advance many nodes.  Near such a boundary
+        # p ~ a (x_b - x)^2 with a = S / (2 A) (S: Couette + squeeze source at the first
+        # cavitated node, A: face conductance), so the last pressurised node predicts the
+        # distance to the boundary, sqrt((p_e - p_cav) / a); the nodes up to there are freed
+        # and the Newton step re-activates those that come out below p_cav.  Only where the
+        # pointwise rule itself asks for growth (F < 0 at the first cavitated node), so a
+        # state that satisfies the complementarity conditions is never disturbed.
+        # The extension is a predictor for the first iterations only: near convergence it
+        # would free and re-fix the same band of nodes every iteration (a limit cycle of the
+        # active set, seen on ring contacts near TDC), so later iterations use the pointwise rule.
+        if it < _FRONT_EXTEND_ITERS and not line_lcp:
+            k_source(p, g, gp, u, dx, dtinv, S)
+            k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
             release = spec_buf & interior
             fixed &= ~release
             dpA[release] = 0.0

@@ -1098,7 +1098,7 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     if bn == 0.0:
         return 0, 0.0
     V = np.empty((maxit + 1, ny, nx))
-    Z = np.zeros((maxit, ny, nx))  # the V-cycle starts from e = 0
+    Z = np.empty((maxit, ny, nx))
     Vf = V.reshape(maxit + 1, n)
     np.multiply(b, 1.0 / bn, out=V[0])
     H = np.zeros((maxit + 1, maxit))
@@ -1108,6 +1108,7 @@ def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=T
     sn = np.zeros(maxit)
     k_used = 0
     for k in range(maxit):
+        Z[k] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
         mg.vcycle(0, V[k], Z[k])
         apply_J(Z[k], V[k + 1])
         w = Vf[k + 1]

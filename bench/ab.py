@@ -44,10 +44,10 @@ def parse_bench(text):
             yield kind, f"{nx}x{ny}", float(wall), int(nit), int(lin), ok == "y", float(load)
 
 
-def run_bench(tree, bench_args):
-    """Run the bench script in tree/bench (it imports tree's pistontribo_ros) with --no-naive and
-    bench_args; return its parsed rows."""
-    script = os.path.join(tree, "bench", "solver.py" if tree == ROOT else "_ab_solver.py")
+def run_bench(script, bench_args):
+    """Run a copy of solver.py (it imports the pistontribo_ros of the tree it sits in) with
+    --no-naive and bench_args; return its parsed rows."""
+    tree = os.path.dirname(os.path.dirname(script))
     cmd = [sys.executable, script, "--no-naive", *bench_args]
     done = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
     if done.returncode != 0:
@@ -58,20 +58,18 @@ def run_bench(tree, bench_args):
     return rows
 
 
-def alternate(trees, runs, bench_args):
+def alternate(scripts, runs, bench_args):
     """Yield (side, rows) for side in A B B A A B ... (runs per side)."""
     order = []
     for i in range(runs):
         order += ["A", "B"] if i % 2 == 0 else ["B", "A"]
     for side in order:
-        yield side, run_bench(trees[side], bench_args)
+        yield side, run_bench(scripts[side], bench_args)
 
 
 def summarise(results):
     """Yield one printable line per (kind, mesh) from {side: [rows of each run]}."""
-    cases = []
-    for rows in results["A"][0:1]:
-        cases = [(k, m) for k, m, *_ in rows]
+    cases = [(k, m) for k, m, *_ in results["A"][0]] if results["A"] else []
     for kind, mesh in cases:
         per = {}
         for side in ("A", "B"):
@@ -112,11 +110,13 @@ def main(argv=None):
         wt = os.path.join(tmp, "base")
         subprocess.run(["git", "worktree", "add", "--detach", "-q", wt, args.base], cwd=ROOT, check=True)
         try:
-            shutil.copyfile(os.path.join(HERE, "solver.py"), os.path.join(wt, "bench", "_ab_solver.py"))
+            base_script = os.path.join(wt, "bench", "_ab_solver.py")
+            shutil.copyfile(os.path.join(HERE, "solver.py"), base_script)
             print(f"# A = {args.base} ({rev.stdout.strip()}, worktree), B = this checkout ({ROOT}); "
                   f"{args.runs} runs per side, alternated; load average {os.getloadavg()[0]:.2f} at start", flush=True)
             results = {"A": [], "B": []}
-            for side, rows in alternate({"A": wt, "B": ROOT}, args.runs, bench_args):
+            for side, rows in alternate({"A": base_script, "B": os.path.join(HERE, "solver.py")}, args.runs,
+                                        bench_args):
                 results[side].append(rows)
                 print(f"  run {side}: " + ", ".join(f"{k} {m} {w:.1f} ms {n}/{li}" for k, m, w, n, li, _, _ in rows),
                       flush=True)

@@ -34,9 +34,9 @@ def test_ab_alternates_abba_and_summarises_each_case():
     ab = _ab()
     seen = []
 
-    def fake_run(tree, bench_args):
-        seen.append(tree)
-        w = 10.0 if tree == "a" else 5.0
+    def fake_run(script, bench_args):
+        seen.append(script)
+        w = 10.0 if script == "a" else 5.0
         return [("rigid", "40x7", w, 2, 4, True, 1.0)]
 
     ab.run_bench = fake_run

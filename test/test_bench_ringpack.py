@@ -1,0 +1,30 @@
+"""bench/ringpack.py: one row per solve, with the linear-solve time split by system."""
+import importlib.util
+import math
+import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _ringpack():
+    spec = importlib.util.spec_from_file_location("bench_ringpack", os.path.join(ROOT, "bench", "ringpack.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_ringpack_rows_split_the_linear_solves_and_restore_the_solver():
+    from pistontribo_ros.core import contact, reynolds
+    from pistontribo_ros.core.config import load_config
+    rp = _ringpack()
+    before = (contact.solve_reynolds, reynolds._fgmres, reynolds._Multigrid.solve)
+    cfg = load_config(os.path.join(ROOT, "config", "f1_v10.yaml"))
+    out = list(rp.rows(cfg, (60, 9), "major", math.radians(90.0), math.radians(2.0), 2, cold=True))
+    assert [r["label"] for r in out] == ["step 0", "step 1 trial 0", "step 1 trial 1"]
+    for r in out:
+        assert r["ok"] and r["nit"] >= 1 and r["lin"] >= r["nit"] and len(r["loads"]) == 2
+        newton, rings = r["split"]  # one Newton system and one system per ring each iteration
+        assert 0.0 < newton and 0.0 < rings and newton + rings <= r["wall"]
+    assert out[0]["loads"][1] > 0.0  # the compression ring carries its gas load
+    # the bench wraps private solver functions: they are put back afterwards
+    assert (contact.solve_reynolds, reynolds._fgmres, reynolds._Multigrid.solve) == before

@@ -1,17 +1,13 @@
 """bench/ab.py reads bench/solver.py's own table (a format change must fail here, not in an A/B run)."""
-import importlib.util
 import os
 import subprocess
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from _bench import ROOT, load_bench
 
 
 def _ab():
-    spec = importlib.util.spec_from_file_location("bench_ab", os.path.join(ROOT, "bench", "ab.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_bench("ab")
 
 
 def test_ab_parses_the_rows_solver_py_prints():

@@ -1,22 +1,14 @@
 """bench/ringpack.py: one row per solve, with the linear-solve time split by system."""
-import importlib.util
 import math
 import os
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _ringpack():
-    spec = importlib.util.spec_from_file_location("bench_ringpack", os.path.join(ROOT, "bench", "ringpack.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from _bench import ROOT, load_bench
 
 
 def test_ringpack_rows_split_the_linear_solves_and_restore_the_solver():
     from pistontribo_ros.core import contact, reynolds
     from pistontribo_ros.core.config import load_config
-    rp = _ringpack()
+    rp = load_bench("ringpack")
     before = (contact.solve_reynolds, reynolds._fgmres, reynolds._Multigrid.solve)
     cfg = load_config(os.path.join(ROOT, "config", "f1_v10.yaml"))
     out = list(rp.rows(cfg, (60, 9), "major", math.radians(90.0), math.radians(2.0), 2, cold=True))

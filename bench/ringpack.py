@@ -90,7 +90,6 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
                         hmin=res.min_film_m, split=split))
         return res
 
-    contact.solve_reynolds = timed
     try:
         initial = None
         if not cold:
@@ -98,7 +97,7 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
             wu = warm_up(cfg, start_rad=start_rad)
             yield {"warmup": time.perf_counter() - t, "cycles": wu.cycles}
             initial = wu.state
-        del out[:]  # the warm-up's own solves
+        contact.solve_reynolds = timed  # after the warm-up: its own solves are not rows
         st = CoupledStepper(cfg, start_rad=start_rad, end_rad=start_rad + 2 * step_rad, step_rad=step_rad,
                             initial=initial)
         sol = SideSolver(cfg, side, mesh)

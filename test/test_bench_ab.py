@@ -6,28 +6,21 @@ import sys
 from _bench import ROOT, load_bench
 
 
-def _ab():
-    return load_bench("ab")
-
-
 def test_ab_parses_the_rows_solver_py_prints():
+    ab = load_bench("ab")
     out = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "solver.py"), "--no-naive", "--repeats", "1",
                           "--mesh", "40x7", "--mesh", "60x9", "--kind", "rigid"],
                          capture_output=True, text=True, check=True, timeout=300).stdout
-    rows = list(_ab().parse_bench(out))
+    rows = list(ab.parse_bench(out))
     assert [(k, m) for k, m, *_ in rows] == [("rigid", "40x7"), ("rigid", "60x9")]
     for _, _, wall, nit, lin, ok, load in rows:
         assert wall > 0 and nit >= 1 and lin >= 1 and ok and load > 0
-    table = [ln for ln in out.splitlines() if ab_row(ln)]
+    table = [ln for ln in out.splitlines() if ab.ROW.match(ln)]
     assert len(table) == 2 and all(ln.split()[-3:] == ["-", "-", "-"] for ln in table)  # --no-naive: no reference
 
 
-def ab_row(line):
-    return _ab().ROW.match(line) is not None
-
-
 def test_ab_alternates_abba_and_summarises_each_case():
-    ab = _ab()
+    ab = load_bench("ab")
     seen = []
 
     def fake_run(script, bench_args):

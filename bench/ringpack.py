@@ -71,7 +71,7 @@ class _Probe:
 
 def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
     """Yield one dict per solve (step 0, then the trials of step 1)."""
-    probe = _Probe()
+    probe = None
     orig = contact.solve_reynolds
     out = []
 
@@ -97,7 +97,9 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
             wu = warm_up(cfg, start_rad=start_rad)
             yield {"warmup": time.perf_counter() - t, "cycles": wu.cycles}
             initial = wu.state
-        contact.solve_reynolds = timed  # after the warm-up: its own solves are not rows
+        # after the warm-up: its own solves are not rows
+        probe = _Probe()
+        contact.solve_reynolds = timed
         st = CoupledStepper(cfg, start_rad=start_rad, end_rad=start_rad + 2 * step_rad, step_rad=step_rad,
                             initial=initial)
         sol = SideSolver(cfg, side, mesh)
@@ -109,7 +111,8 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
             yield dict(out.pop(), label=f"step 1 trial {k}")
     finally:
         contact.solve_reynolds = orig
-        probe.close()
+        if probe is not None:
+            probe.close()
 
 
 def main(argv=None):

@@ -91,7 +91,14 @@ semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerk
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
 the piston grid (dx << dy).  Floating offsets enter a bordered Newton system (Schur
-complement with one extra multigrid solve per region).
+complement with one extra multigrid solve per region).  A solve that has not converged after
+40 Newton iterations, with a load error above ``residual_tol`` in one of the last 8, switches
+the offsets to an outer iteration: they are held while the
+pressure converges, then moved by a Broyden step on the region loads (started from the last
+Schur matrix; scaling steps that double while the load error keeps its sign where the
+sensitivity points the wrong way).  A lightly loaded compression ring's load can have a
+local minimum above its target, which the bordered Newton circles until the iteration cap
+(the first solve of the default run did); these outer iterations count towards ``max_iter``.
 """
 
 from __future__ import annotations
@@ -113,6 +120,8 @@ _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN st
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
+_OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
+_OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
 
@@ -1260,6 +1269,65 @@ def _trap_weights(nx, ny, dx, dy):
 
 # ============================================================================ solver
 
+def _offset_limits(hk):
+    """Bounds of one offset step for a region whose thinnest interior film is ``hk`` (m): a
+    step never closes the film by more than half nor opens it more than twice (at least 0.1 um,
+    so a film at the floor can reopen); a film already closed is reopened."""
+    if hk > 0.0:
+        return -0.5 * hk, max(hk, 1e-7)
+    lo = -hk + 1e-9
+    return lo, lo + 1e-7
+
+
+def _scaling_step(load, target, hk):
+    """Offset step from the hydrodynamic scaling load ~ h^-2 towards the target (the film
+    ``hk`` changes by a factor sqrt(load / target), clipped to 0.5-2)."""
+    ratio = max(load, 1e-30) / max(target, 1e-30)
+    return hk * (min(max(math.sqrt(ratio), 0.5), 2.0) - 1.0) if hk > 0 else 0.0
+
+
+def _outer_offsets(offsets, loads, targets, hks, B, prev, grow):
+    """Next floating offsets of the outer iteration (the bordered Newton did not converge),
+    each pair (offsets, loads) at a pressure converged for those offsets: a Broyden (secant)
+    iteration on the region loads, ``B`` ~ dload/doffset (n x n, updated in place; it starts
+    from the last bordered system's Schur matrix), ``prev`` the previous (offsets, loads) or
+    None.  The regions are coupled (a compression ring's offset moved the oil-control ring's
+    load by 3 %), so one matrix, not a secant per region.  Each step is bounded as in the
+    bordered Newton (:func:`_offset_limits`).  ``grow`` (per region, updated in place) doubles
+    the scaling step while successive ones go the same way without reaching the target: a
+    lightly loaded compression ring's load rose from 72 to 80 N as its film opened from 20 to
+    28 um before falling through the 69 N target at 43 um (-60 deg, 225x23), a hump that the
+    secant only turns back at."""
+    if prev is not None:
+        dc = offsets - prev[0]
+        dl = loads - prev[1]
+        nn = float(dc @ dc)
+        if nn > 0.0:
+            B += np.outer(dl - B @ dc, dc) / nn
+    try:
+        step = np.linalg.solve(B, targets - loads)
+    except np.linalg.LinAlgError:
+        step = np.full(len(offsets), np.nan)
+    new = offsets.copy()
+    for k, hk in enumerate(hks):
+        sk = step[k]
+        if not math.isfinite(sk) or sk * (loads[k] - targets[k]) < 0.0:
+            # no usable sensitivity, or it points the wrong way (the load falls as the film
+            # opens): hydrodynamic scaling load ~ h^-2 towards the target, growing while the
+            # load error keeps its sign
+            sk = _scaling_step(loads[k], targets[k], hk)
+            if grow[k] * sk > 0.0:
+                grow[k] = math.copysign(2.0 * abs(grow[k]), sk)
+            else:
+                grow[k] = math.copysign(1.0, sk)
+            sk *= abs(grow[k])
+        else:
+            grow[k] = 0.0
+        lo, hi = _offset_limits(hk)
+        new[k] = offsets[k] + min(max(sk, lo), hi)
+    return new
+
+
 def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
@@ -1420,6 +1488,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     spec_buf = np.zeros((ny, nx), dtype=bool)
     nit = 0
     loads = np.zeros(len(regions))
+    outer = False  # floating offsets by the outer iteration (after _OFFSET_OUTER_AFTER, see below)
+    outer_B = outer_prev = None  # its load sensitivity and previous (offsets, loads)
+    outer_grow = np.zeros(len(regions))
+    M_last = None  # Schur matrix (dload/doffset) of the last bordered system
     res_norm = math.inf
     for it in range(max_iter + 1):
         # ----- state at the current iterate (a linear problem's film, density, viscosity and
@@ -1498,6 +1570,29 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                        f"(residual {res_norm:.3g}, pressure change {pchange:.3g}, load error {load_err:.3g}, "
                        f"tol {tol:g}, residual_tol {rtol_res:g})")
             break
+        if (regions and not outer and it >= _OFFSET_OUTER_AFTER
+                and any(hh[2] > rtol_res for hh in history[-_OFFSET_OUTER_WINDOW:])):
+            # The bordered Newton has not converged and the loads have not settled: seen as a
+            # limit cycle in which the active set at a lightly loaded ring's cavitation front
+            # and the ring's offset drive each other (a cold steady start at -60 deg, 225x23:
+            # period 4, load error 0.001-0.02, pressure change 0.008-0.07 up to the cap).  A
+            # slow pressure with settled loads (the piezoviscous EHL line contact of the tests:
+            # 83 iterations, load error <= 1e-7) keeps the bordered Newton.  From here the
+            # offsets are held while the pressure converges, then moved by a Broyden step on
+            # the region loads (_outer_offsets).
+            outer = True
+        if outer and res_norm <= rtol_res and pchange <= tol:
+            nit += 1
+            hks = [float(np.min(np.where((masks[k] > 0) & interior, h_raw, np.inf))) for k in range(len(regions))]
+            if outer_B is None:
+                outer_B = M_last.copy() if M_last is not None and np.all(np.isfinite(M_last)) else \
+                    np.diag([-2.0 * max(loads[k], 1e-30) / max(hks[k], 1e-12) for k in range(len(regions))])
+            new = _outer_offsets(offsets, loads, targets, hks, outer_B, outer_prev, outer_grow)
+            outer_prev = (offsets.copy(), loads.copy())
+            offsets = new
+            pchange = math.inf
+            prev_merit = math.inf
+            continue
         nit += 1
         # ----- projected x-line sweep (tridiagonal line Jacobian): the Reynolds boundary of each
         # line moves to where the linearised line problem puts it, in one sweep - the pointwise
@@ -1593,7 +1688,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if line_lcp:
             dp += dP
         # ----- floating offsets: bordered system by Schur complement
-        if regions:
+        if regions and not outer:
             nreg = len(regions)
             Z = []
             for k in range(nreg):
@@ -1617,6 +1712,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 for m_ in range(nreg):
                     M[k, m_] = -float(np.sum(ak * Z[m_]))
                 gvec[k] = targets[k] - loads[k] - float(np.sum(ak * dp))
+            M_last = M
             try:
                 dc = np.linalg.solve(M, gvec)
             except np.linalg.LinAlgError:
@@ -1626,20 +1722,12 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 if not math.isfinite(dc[k]):
                     # degenerate sensitivity (e.g. no pressure yet): hydrodynamic scaling
                     # load ~ h^-2 towards the target
-                    ratio = max(loads[k], 1e-30) / max(targets[k], 1e-30)
-                    dc[k] = hk * (min(max(math.sqrt(ratio), 0.5), 2.0) - 1.0) if hk > 0 else 0.0
-                # a step never closes a region's thinnest interior film by more than half nor
-                # opens it more than twice (at least 0.1 um, so a film at the floor can
-                # reopen); a film already closed is reopened
-                if hk > 0.0:
-                    lo, hi = -0.5 * hk, max(hk, 1e-7)
-                else:
-                    lo = -hk + 1e-9
-                    hi = lo + 1e-7
+                    dc[k] = _scaling_step(loads[k], targets[k], hk)
+                lo, hi = _offset_limits(hk)
                 dc[k] = min(max(dc[k], lo), hi)
                 dp = dp - dc[k] * Z[k]
         else:
-            dc = np.zeros(0)
+            dc = np.zeros(len(regions))
         # ----- damping (elastic far field converges through this outer iteration).  The first
         # full step from a warm start is never taken as a sign of divergence: on a changed
         # film its residual may exceed the start's (measured 5.5e-5 -> 9.4e-5 on the 900x90

@@ -1,0 +1,82 @@
+"""A floating ring whose load is not monotonic in its offset: the bordered Newton's fallback.
+
+The first solve of the default run (`make run`: -60 deg, 225x23, steady, from the warm-up's
+piston state) hit the 100-iteration cap on both sides in a limit cycle: the compression ring's
+load has a local minimum (~72 N near a 20 um offset) above its 69 N target, and the
+bordered Newton circled that minimum, the active set at the ring's cavitation front and the
+offset driving each other.  The only root is near 43 um (a sweep of fixed-offset solves:
+69.4 N at 42 um, 67.4 N at 44 um).  After ``_OFFSET_OUTER_AFTER`` iterations the solver
+holds the offsets while the pressure converges and moves them by a Broyden iteration on
+the loads; these tests check that it lands on that root, and that without the fallback the
+same solve still fails (so the test can fail)."""
+import math
+
+import numpy as np
+import pytest
+
+import pistontribo_ros.core.contact as contact
+import pistontribo_ros.core.reynolds as reynolds
+from pistontribo_ros.core.config import Config
+from pistontribo_ros.core.cosim import CoupledStepper, SideSolver
+from pistontribo_ros.core.dynamics import DynState
+
+# piston state at the window start after the shipped warm-up (2 cycles at 120x12, as
+# `pistontribo run` computes it; taken from its result)
+_START = DynState(step=0, time_s=0.0, theta_rad=math.radians(-60.0),
+                  e=np.array([-4.70144893e-05, -2.27100054e-05]),
+                  e_dot=np.array([0.30127485, 0.03474795]), e_ddot=np.array([773.78608646, 357.89564759]))
+_MESH = (225, 23)
+
+
+def _step0(cfg):
+    st = CoupledStepper(cfg, start_rad=_START.theta_rad, end_rad=_START.theta_rad + math.radians(2.0),
+                        step_rad=math.radians(1.0), initial=_START)
+    sol = SideSolver(cfg, "minor", _MESH)
+    return sol.commit(0, st.initial_state()).record
+
+
+@pytest.fixture
+def captured(monkeypatch):
+    """The arguments and result of every solve_reynolds call of the contact model."""
+    calls = []
+    orig = contact.solve_reynolds
+
+    def wrap(*a, **k):
+        res = orig(*a, **k)
+        calls.append((a, k, res))
+        return res
+
+    monkeypatch.setattr(contact, "solve_reynolds", wrap)
+    return calls
+
+
+def test_first_default_run_solve_converges_on_the_ring_load_root(captured):
+    cfg = Config()
+    rec = _step0(cfg)
+    assert rec["converged"] == 1.0
+    (h, dx, dy, u, lub), kw, res = captured[-1]
+    assert res.success, res.message
+    assert res.nit > reynolds._OFFSET_OUTER_AFTER  # the fallback was needed
+    assert res.nit <= cfg.solver.max_iterations
+    oil, comp = kw["floating"]
+    for load, reg in zip(res.region_loads_N, (oil, comp)):
+        assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N
+    c = res.offsets_m[1]
+    assert 41.5e-6 < c < 44.5e-6, c  # load tolerance 1 % ~ 0.7 N ~ 0.7 um at ~1 N/um
+    # independent check of the root: the compression ring held 1.5 um either side of the
+    # offset found (the oil-control ring still floating) carries more / less than its target
+    area = reynolds._trap_weights(h.shape[0], h.shape[1], dx, dy).T
+    fixed = {k: v for k, v in kw.items() if k not in ("floating", "p_init_Pa")}
+    loads = []
+    for dc in (-1.5e-6, 1.5e-6):
+        r = reynolds.solve_reynolds(h + (c + dc) * comp.mask, dx, dy, u, lub, floating=[oil], **fixed)
+        assert r.success, r.message
+        loads.append(float(np.sum(r.p_Pa * area * comp.mask)))
+    assert loads[0] > comp.target_load_N > loads[1], loads
+
+
+def test_without_the_fallback_the_same_solve_hits_the_cap(monkeypatch):
+    monkeypatch.setattr(reynolds, "_OFFSET_OUTER_AFTER", 10 ** 6)
+    rec = _step0(Config())
+    assert rec["converged"] == 0.0
+    assert rec["iterations"] == Config().solver.max_iterations

@@ -10,7 +10,8 @@ into the output directory, starts recorder_node, two lubrication_node (major, mi
 bench_replay_node when ``--gas`` is a bench file (CSV or MCAP bag; the dynamics then takes the gas
 pressure from the bench topics), and dynamics_node, each as ``<node> --ros-args --params-file
 OUT/params.yaml``; shows a progress bar from ``/piston/state``; stops the nodes (SIGINT, then
-SIGTERM, then SIGKILL, with timeouts); prints where the bag is and a short summary.  Exit code 0:
+SIGTERM, then SIGKILL, with timeouts; a second Ctrl-C or SIGTERM meanwhile does not cut this
+short); prints where the bag is and a short summary.  Exit code 0:
 window completed; 1: the run failed (the reason is printed, the bag is kept); 2: bad input.
 
 Child environment: RMW_IMPLEMENTATION=rmw_fastrtps_cpp and the shipped shared-memory Fast DDS
@@ -323,6 +324,14 @@ def execute(plan) -> int:
     except KeyboardInterrupt:
         reason, rc = "interrupted (Ctrl-C / SIGTERM)", 1
     finally:
+        # The clean-up below stops every node within bounded waits; a second SIGTERM or Ctrl-C
+        # must not abort it (it raised KeyboardInterrupt here and left the solvers and the
+        # recorder running with the bag open).  SIGKILL still ends the CLI at once.
+        def _late(_signum, _frame):
+            print("pistontribo: stopping the nodes (the recorder last), please wait", file=sys.stderr, flush=True)
+
+        signal.signal(signal.SIGTERM, _late)
+        signal.signal(signal.SIGINT, _late)
         if tty:
             _progress(prog, plan["nsteps"], tty)
             print()

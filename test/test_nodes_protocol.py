@@ -187,3 +187,58 @@ def test_cli_killing_a_lubrication_node_ends_the_run_with_a_clear_error_and_a_re
     assert info["complete"]  # the recorder still closed the bag
     steps = [int(m.data[0]) for _t, _ty, _ts, m in bagio.iter_messages(bag, topics=[layouts.STATE])]
     assert steps and steps == list(range(len(steps)))
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie (exited, not yet reaped by its parent) counts as gone
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("signals", [(signal.SIGTERM, signal.SIGTERM), (signal.SIGINT, signal.SIGINT)])
+def test_cli_a_second_signal_during_shutdown_still_stops_every_node(ros_env, tmp_path, signals):
+    # a second SIGTERM (a process manager's retry) or Ctrl-C (an impatient user) used to raise
+    # KeyboardInterrupt inside the CLI's clean-up: it left the lubrication nodes and the
+    # recorder running with the bag open
+    env = fake_env(ros_env, FAKE_SOLVE_S="0.1")
+    out = tmp_path / "run"
+    p = subprocess.Popen([PY, "-m", "pistontribo_ros.cli", "run", "--output", str(out), "--mesh", "40x8",
+                          "--start-deg", "-60", "--end-deg", "300", "--no-warmup", "--quiet",
+                          "--domain-id", env["ROS_DOMAIN_ID"], "--cosim-module", "fake_cosim"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)  # signals reach the CLI only, as from a process manager
+    bag = out / "bag"
+    pids = {}
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 60:  # wait until steps are being recorded
+            time.sleep(0.5)
+            if (bag / "bag.mcap").exists() and (bag / "bag.mcap").stat().st_size > 20000:
+                break
+        assert p.poll() is None
+        pids = json.loads((out / "logs" / "pids.json").read_text())
+        p.send_signal(signals[0])
+        time.sleep(0.3)  # the CLI is stopping the nodes
+        p.send_signal(signals[1])
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=30)
+        for pid in pids.values():
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert p.returncode == 1, stdout + stderr
+    assert "interrupted" in stderr, stderr
+    t0 = time.time()
+    while time.time() - t0 < 10 and any(_alive(pid) for pid in pids.values()):
+        time.sleep(0.2)
+    left = [name for name, pid in pids.items() if _alive(pid)]
+    assert not left, f"nodes still running after the CLI exited: {left}"
+    assert bagio.bag_info(bag)["complete"]

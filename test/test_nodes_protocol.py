@@ -158,20 +158,28 @@ def test_dynamics_detects_a_killed_lubrication_node(ros_env, tmp_path):
     assert "lubrication node of side minor is gone" in (tmp_path / "dyn.log").read_text()
 
 
-def test_cli_killing_a_lubrication_node_ends_the_run_with_a_clear_error_and_a_readable_bag(ros_env, tmp_path):
-    env = fake_env(ros_env, FAKE_SOLVE_S="0.1")
-    out = tmp_path / "run"
+def _start_long_fake_run(env, out, **popen_kw):
+    """`pistontribo run` of a long window with the fake solver (0.1 s per solve), returned once
+    its bag holds recorded steps."""
     p = subprocess.Popen([PY, "-m", "pistontribo_ros.cli", "run", "--output", str(out), "--mesh", "40x8",
                           "--start-deg", "-60", "--end-deg", "300", "--no-warmup", "--quiet",
                           "--domain-id", env["ROS_DOMAIN_ID"], "--cosim-module", "fake_cosim"],
-                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen_kw)
+    mcap = out / "bag" / "bag.mcap"
+    t0 = time.time()
+    while time.time() - t0 < 60:  # wait until steps are being recorded
+        time.sleep(0.5)
+        if mcap.exists() and mcap.stat().st_size > 20000:
+            break
+    return p
+
+
+def test_cli_killing_a_lubrication_node_ends_the_run_with_a_clear_error_and_a_readable_bag(ros_env, tmp_path):
+    env = fake_env(ros_env, FAKE_SOLVE_S="0.1")
+    out = tmp_path / "run"
+    p = _start_long_fake_run(env, out)
     bag = out / "bag"
     try:
-        t0 = time.time()
-        while time.time() - t0 < 60:  # wait until steps are being recorded
-            time.sleep(0.5)
-            if (bag / "bag.mcap").exists() and (bag / "bag.mcap").stat().st_size > 20000:
-                break
         time.sleep(2.0)
         assert p.poll() is None
         pid = json.loads((out / "logs" / "pids.json").read_text())["lubrication_major"]
@@ -208,19 +216,11 @@ def test_cli_a_second_signal_during_shutdown_still_stops_every_node(ros_env, tmp
     # recorder running with the bag open
     env = fake_env(ros_env, FAKE_SOLVE_S="0.1")
     out = tmp_path / "run"
-    p = subprocess.Popen([PY, "-m", "pistontribo_ros.cli", "run", "--output", str(out), "--mesh", "40x8",
-                          "--start-deg", "-60", "--end-deg", "300", "--no-warmup", "--quiet",
-                          "--domain-id", env["ROS_DOMAIN_ID"], "--cosim-module", "fake_cosim"],
-                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)  # signals reach the CLI only, as from a process manager
+    # its own session: the signals reach the CLI only, as from a process manager
+    p = _start_long_fake_run(env, out, start_new_session=True)
     bag = out / "bag"
     pids = {}
     try:
-        t0 = time.time()
-        while time.time() - t0 < 60:  # wait until steps are being recorded
-            time.sleep(0.5)
-            if (bag / "bag.mcap").exists() and (bag / "bag.mcap").stat().st_size > 20000:
-                break
         assert p.poll() is None
         pids = json.loads((out / "logs" / "pids.json").read_text())
         p.send_signal(signals[0])

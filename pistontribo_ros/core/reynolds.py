@@ -1279,6 +1279,11 @@ def _offset_limits(hk):
     return lo, lo + 1e-7
 
 
+def _region_min_film(mask, interior, h_raw):
+    """Thinnest interior film (m, unfloored) of a floating region: the ``hk`` of its step bounds."""
+    return float(np.min(np.where((mask > 0) & interior, h_raw, np.inf)))
+
+
 def _scaling_step(load, target, hk):
     """Offset step from the hydrodynamic scaling load ~ h^-2 towards the target (the film
     ``hk`` changes by a factor sqrt(load / target), clipped to 0.5-2)."""
@@ -1583,7 +1588,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             outer = True
         if outer and res_norm <= rtol_res and pchange <= tol:
             nit += 1
-            hks = [float(np.min(np.where((masks[k] > 0) & interior, h_raw, np.inf))) for k in range(len(regions))]
+            hks = [_region_min_film(m, interior, h_raw) for m in masks]
             if outer_B is None:
                 outer_B = M_last.copy() if M_last is not None and np.all(np.isfinite(M_last)) else \
                     np.diag([-2.0 * max(loads[k], 1e-30) / max(hks[k], 1e-12) for k in range(len(regions))])
@@ -1718,7 +1723,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             except np.linalg.LinAlgError:
                 dc = np.full(nreg, np.nan)
             for k in range(nreg):
-                hk = float(np.min(np.where((masks[k] > 0) & interior, h_raw, np.inf)))
+                hk = _region_min_film(masks[k], interior, h_raw)
                 if not math.isfinite(dc[k]):
                     # degenerate sensitivity (e.g. no pressure yet): hydrodynamic scaling
                     # load ~ h^-2 towards the target

@@ -266,14 +266,17 @@ def execute(plan) -> int:
         if prog["t0"] is None:
             prog["t0"] = time.monotonic()
 
-    def on_reaction(msg):
+    films = _StepFilms()
+
+    def on_reaction(side, msg):
         rec = M.record_from_msg(msg)
-        if math.isfinite(rec["min_film_m"]):
-            prog["film"] = min(prog["film"], rec["min_film_m"])
+        films.add(side, rec["step"], rec["iteration"], rec["min_film_m"])
+        prog["film"] = films.min_film_m
 
     node.create_subscription(Float64MultiArray, layouts.STATE, on_state, M.topic_qos(layouts.STATE))
     for side in ("major", "minor"):
-        node.create_subscription(Float64MultiArray, layouts.side_topic(side, "reaction"), on_reaction,
+        node.create_subscription(Float64MultiArray, layouts.side_topic(side, "reaction"),
+                                 lambda msg, side=side: on_reaction(side, msg),
                                  M.topic_qos(layouts.side_topic(side, "reaction")))
     node.create_subscription(String, layouts.WARMUP, lambda m: prog.__setitem__("warmup", json.loads(m.data)),
                              M.qos("latched"))
@@ -367,6 +370,28 @@ def _last_error(logs, name):
     except OSError:
         return None
     return errs[-1] if errs else None
+
+
+class _StepFilms:
+    """The minimum film over the window, counted as `pistontribo inspect` counts it: from each
+    side's converged reaction of each step (the exchange with the highest iteration), not from
+    the dynamics' trial states, whose films a later exchange of the same step corrects (a
+    1800x180 run printed 0.102 um, a trial of step 4, while every converged film stayed above
+    0.175 um).  While a step is still iterating its latest exchange stands in for it."""
+
+    def __init__(self):
+        self._latest = {}  # (side, step) -> (iteration, min_film_m)
+
+    def add(self, side, step, iteration, min_film_m):
+        key = (side, int(step))
+        have = self._latest.get(key)
+        if have is None or iteration >= have[0]:
+            self._latest[key] = (iteration, min_film_m)
+
+    @property
+    def min_film_m(self):
+        films = [f for _, f in self._latest.values() if math.isfinite(f)]
+        return min(films) if films else math.inf
 
 
 def _progress(prog, nsteps, tty):

@@ -87,3 +87,30 @@ def test_failed_run_summary_says_how_far_it_got(capsys, tmp_path, step, needle):
     cli._summary(plan, prog, 1, "interrupted", {})
     err = capsys.readouterr().err
     assert "run FAILED: interrupted" in err and needle in err, err
+
+
+def test_window_minimum_film_is_that_of_the_converged_exchanges():
+    # A 1800x180 run printed 0.102 um, the film of a trial state of step 4 that the dynamics
+    # corrected in its next exchanges, while every converged film stayed above 0.175 um.  The
+    # CLI now counts each side's last exchange of each step, as `pistontribo inspect` does.
+    from pistontribo_ros.tools.inspect import converged_by_step
+    records = [  # (side, step, exchange iteration, min film m), in arrival order
+        ("major", 3, 0, 0.181e-6), ("minor", 3, 0, 0.183e-6),
+        ("major", 3, 1, 0.178e-6), ("minor", 3, 1, 0.177e-6),
+        ("major", 4, 0, 0.180e-6), ("minor", 4, 0, 0.114e-6),
+        ("major", 4, 1, 0.179e-6), ("minor", 4, 1, 0.102e-6),
+        ("major", 4, 2, 0.179e-6), ("minor", 4, 2, 0.176e-6),
+        ("minor", 5, 0, float("nan")),  # a reaction without a film (none computed) is skipped
+    ]
+    films = cli._StepFilms()
+    assert films.min_film_m == float("inf")
+    for side, step, it, h in records:
+        films.add(side, step, it, h)
+    assert films.min_film_m == pytest.approx(0.176e-6, abs=0.0)
+    expected = min(r["min_film_m"] for side in ("major", "minor")
+                   for r in converged_by_step([{"step": s, "iteration": i, "min_film_m": h}
+                                               for sd, s, i, h in records[:-1] if sd == side]))
+    assert films.min_film_m == expected
+    # a late, older exchange of a step does not replace its newer one
+    films.add("minor", 4, 1, 0.05e-6)
+    assert films.min_film_m == pytest.approx(0.176e-6, abs=0.0)

@@ -261,17 +261,15 @@ def execute(plan) -> int:
     from std_msgs.msg import Float64MultiArray, String
 
     def on_state(msg):
-        rec = M.record_from_msg(msg)
-        prog["step"], prog["angle"] = int(rec["step"]), math.degrees(rec["crank_angle_rad"])
-        if prog["t0"] is None:
-            prog["t0"] = time.monotonic()
+        _take_state(prog, M.record_from_msg(msg))
 
     films = _StepFilms()
 
     def on_reaction(side, msg):
         rec = M.record_from_msg(msg)
         films.add(side, rec["step"], rec["iteration"], rec["min_film_m"])
-        prog["film"] = films.min_film_m
+        prog["film"] = films.min_film_m()
+        prog["films"] = films
 
     node.create_subscription(Float64MultiArray, layouts.STATE, on_state, M.topic_qos(layouts.STATE))
     for side in ("major", "minor"):
@@ -372,6 +370,17 @@ def _last_error(logs, name):
     return errs[-1] if errs else None
 
 
+def _take_state(prog, rec):
+    """A /piston/state record advances the progress to its step, unless it is the last state of
+    a step that did not converge (eq. 22; converged = 0), which the dynamics node publishes
+    before it stops: the summary then names the step before it as the last converged one."""
+    if rec.get("converged", 1.0) < 0.5:
+        return
+    prog["step"], prog["angle"] = int(rec["step"]), math.degrees(rec["crank_angle_rad"])
+    if prog["t0"] is None:
+        prog["t0"] = time.monotonic()
+
+
 class _StepFilms:
     """The minimum film over the window, counted as `pistontribo inspect` counts it: from each
     side's converged reaction of each step (the exchange with the highest iteration), not from
@@ -388,9 +397,10 @@ class _StepFilms:
         if have is None or iteration >= have[0]:
             self._latest[key] = (iteration, min_film_m)
 
-    @property
-    def min_film_m(self):
-        films = [f for _, f in self._latest.values() if math.isfinite(f)]
+    def min_film_m(self, upto_step=None):
+        """Over every step so far, or over the steps 0..upto_step (the converged ones)."""
+        films = [f for (_, step), (_, f) in self._latest.items()
+                 if math.isfinite(f) and (upto_step is None or step <= upto_step)]
         return min(films) if films else math.inf
 
 
@@ -420,9 +430,12 @@ def _summary(plan, prog, rc, reason, procs):
         last = ("no step converged yet (stopped while solving the initial state)" if prog["step"] is None
                 else f"last converged step {prog['step']}")
         print(f"  {last}; logs in {os.path.join(plan['out'], 'logs')}", file=sys.stderr)
-    if math.isfinite(prog["film"]):
-        note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if prog["film"] < 0 else ""
-        print(f"minimum film over the window: {prog['film'] * 1e6:.3f} um{note}")
+    film = prog["film"]
+    if prog.get("films") is not None:  # the converged steps only (a failed step's trials are not)
+        film = prog["films"].min_film_m(-1 if prog["step"] is None else prog["step"])
+    if math.isfinite(film):
+        note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if film < 0 else ""
+        print(f"minimum film over the window: {film * 1e6:.3f} um{note}")
     w = prog.get("warmup")
     if w and not w.get("disabled"):
         print(f"warm-up: {w.get('cycles')} cycles, converged={w.get('converged')}, last change "

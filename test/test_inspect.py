@@ -115,7 +115,7 @@ def _f64_field(arr, step, time_s):
                                                data=np.ascontiguousarray(arr, dtype=np.float64).ravel())
 
 
-def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=False):
+def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=False, last_step_failed=False):
     """Synthetic rosbag2/MCAP bag in the recorder's layouts; returns the bag directory."""
     cfg_text = Path(default_config_path()).read_text()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
@@ -158,7 +158,10 @@ def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=Fal
                 for side in SIDES:
                     put(layouts.side_topic(side, "reaction"), F64,
                         _record(layouts.REACTION_FIELDS, _reaction(side, step, it, th, st["x_dot_m_s"])), ns + it)
-            put(layouts.STATE, F64, _record(layouts.STATE_FIELDS, _state(step, 2, th)), ns + 3)
+            final = _state(step, 2, th)
+            if last_step_failed and step == len(angles_deg) - 1:
+                final["converged"] = 0.0  # the dynamics node's last state of a step that failed (eq. 22)
+            put(layouts.STATE, F64, _record(layouts.STATE_FIELDS, final), ns + 3)
             for side in SIDES:
                 for leaf, arr in zip(layouts.FIELD_LEAVES, _fields(side, step, th)):
                     put(layouts.side_topic(side, leaf), IMG, _image(arr, stamp, side), ns + 4)
@@ -207,6 +210,24 @@ def _row(rows, side, contact):
 def test_table_values_equal_direct_computation(bag, inspected):
     assert len(inspected["run"].states) == len(ANGLES_DEG)
     check_rows_against_messages(bag, inspected["rows"], load_config(default_config_path()))
+
+
+def test_a_failed_last_step_is_named_and_left_out(tmp_path):
+    # A run that stops because a step did not converge (eq. 22) publishes that step's last state
+    # with converged = 0.  inspect counted it as a converged step, and its last exchange (a trial
+    # of the dynamics: at 120x12 from 0 deg, every solve at the iteration cap) entered the tables.
+    p = make_bag(tmp_path / "failed", last_step_failed=True)
+    run = ins.read_run(p)
+    n = len(ANGLES_DEG)
+    assert [int(r["step"]) for r in run.states] == list(range(n - 1))
+    assert [int(r["step"]) for r in run.failed_states] == [n - 1]
+    for side in SIDES:
+        assert [int(r["step"]) for r in run.reactions[side]] == list(range(n - 1))
+    head = "\n".join(ins.header_lines(run))
+    assert f"converged steps: {n - 1} (" in head
+    assert f"not converged: step {n - 1} ({ANGLES_DEG[-1]:.1f} deg) after 2 iterations" in head
+    cols = ins.timeseries_columns(run)
+    assert len(cols["step"]) == n - 1 and cols["crank_angle_deg"][-1] == pytest.approx(ANGLES_DEG[-2])
 
 
 def test_converged_reaction_is_the_highest_iteration(bag, inspected):

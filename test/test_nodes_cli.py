@@ -103,14 +103,34 @@ def test_window_minimum_film_is_that_of_the_converged_exchanges():
         ("minor", 5, 0, float("nan")),  # a reaction without a film (none computed) is skipped
     ]
     films = cli._StepFilms()
-    assert films.min_film_m == float("inf")
+    assert films.min_film_m() == float("inf")
     for side, step, it, h in records:
         films.add(side, step, it, h)
-    assert films.min_film_m == pytest.approx(0.176e-6, abs=0.0)
+    assert films.min_film_m() == pytest.approx(0.176e-6, abs=0.0)
     expected = min(r["min_film_m"] for side in ("major", "minor")
                    for r in converged_by_step([{"step": s, "iteration": i, "min_film_m": h}
                                                for sd, s, i, h in records[:-1] if sd == side]))
-    assert films.min_film_m == expected
+    assert films.min_film_m() == expected
+    assert films.min_film_m(upto_step=3) == pytest.approx(0.177e-6, abs=0.0)  # steps 0..3 only
     # a late, older exchange of a step does not replace its newer one
     films.add("minor", 4, 1, 0.05e-6)
-    assert films.min_film_m == pytest.approx(0.176e-6, abs=0.0)
+    assert films.min_film_m() == pytest.approx(0.176e-6, abs=0.0)
+
+
+def test_a_failed_step_is_not_reported_as_converged(capsys, tmp_path):
+    # The dynamics node publishes the last state of a step that failed (eq. 22) with
+    # converged = 0 before it stops; the summary said "last converged step 1" for a run whose
+    # step 1 failed (120x12 from 0 deg).
+    prog = {"step": None, "angle": None, "film": float("inf"), "t0": None, "warmup": None, "status": None}
+    cli._take_state(prog, {"step": 0.0, "crank_angle_rad": 0.0, "converged": 1.0})
+    cli._take_state(prog, {"step": 1.0, "crank_angle_rad": 0.01745, "converged": 0.0})
+    assert prog["step"] == 0
+    films = cli._StepFilms()
+    films.add("major", 0, 0, 2.0e-6)
+    films.add("major", 1, 49, 0.0)  # a trial of the failed step
+    prog["films"], prog["film"] = films, films.min_film_m()
+    cli._summary({"bag": str(tmp_path / "bag"), "out": str(tmp_path)}, prog, 1,
+                 "step 1 did not converge (eq. 22) in 50 iterations", {})
+    out, err = capsys.readouterr()
+    assert "last converged step 0" in err
+    assert "minimum film over the window: 2.000 um" in out

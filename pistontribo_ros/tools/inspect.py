@@ -161,6 +161,7 @@ class Run:
     config: Config | None = None
     config_from_bag: bool = False
     states: list = field(default_factory=list)  # converged state records, by step
+    failed_states: list = field(default_factory=list)  # state records of steps that did not converge (eq. 22)
     reactions: dict = field(default_factory=dict)  # side -> converged reaction records, by step
     grids: dict = field(default_factory=dict)  # side -> grid JSON
     status: dict = field(default_factory=dict)  # last /pistontribo/run_status JSON
@@ -215,10 +216,17 @@ def read_run(bag_path) -> Run:
         raise
     except Exception as exc:  # noqa: BLE001 - unreadable bag: name the path and the reason
         raise BagError(f"{path}: cannot be read as a rosbag2 MCAP bag ({type(exc).__name__}: {exc})") from exc
-    run.states = converged_by_step(states)
+    # a run that stops on a step that did not converge (eq. 22) publishes that step's last state
+    # with converged = 0: it is not a converged step, and is reported apart from them
+    finished = converged_by_step(states)
+    run.states = [r for r in finished if r.get("converged", 1.0) >= 0.5]
+    run.failed_states = [r for r in finished if r.get("converged", 1.0) < 0.5]
+    done = {int(r["step"]) for r in run.states}
     for s in SIDES:
         run.n_reaction_msgs[s] = len(reactions[s])
-        run.reactions[s] = converged_by_step(reactions[s])
+        # only steps with a converged state: a failed step's, or an interrupted step's, last
+        # exchange is a trial of the dynamics, not a converged reaction
+        run.reactions[s] = [r for r in converged_by_step(reactions[s]) if int(r["step"]) in done]
     cfg = config_from_run_info(run.run_info, run.config_errors) if run.run_info else None
     run.config_from_bag = cfg is not None
     run.config = cfg if cfg is not None else Config()
@@ -991,6 +999,10 @@ def header_lines(run: Run) -> list:
     lines.append(f"converged steps: {len(run.states)} ({cols_deg[0]:.1f} .. {cols_deg[-1]:.1f} deg), "
                  f"trial states: {run.n_trial_states}, reaction messages: "
                  + ", ".join(f"{s} {run.n_reaction_msgs.get(s, 0)}" for s in SIDES))
+    for r in run.failed_states:
+        lines.append(f"not converged: step {int(r['step'])} ({math.degrees(r['crank_angle_rad']):.1f} deg) after "
+                     f"{int(r['iteration'])} iterations (eq. 22); left out of the tables, the time series "
+                     f"and the plots")
     if run.status:
         st = run.status.get("state", "?")
         why = run.status.get("reason") or run.status.get("error") or run.status.get("message") or ""

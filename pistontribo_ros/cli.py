@@ -285,6 +285,10 @@ def execute(plan) -> int:
     t_start, last_print = time.monotonic(), 0.0
     print(f"pistontribo run: output {out}\n  params {params}\n  nodes: {', '.join(n for n, _ in specs)}"
           f" (ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, {env['RMW_IMPLEMENTATION']})", flush=True)
+    from .core.cosim import steady_start_warning
+    warn = steady_start_warning(plan["cfg"])
+    if warn:
+        print(f"  warning: {warn}", flush=True)
     try:
         for name, cmd in specs:
             logfiles[name] = open(os.path.join(logs, f"{name}.log"), "w", encoding="utf-8")

@@ -45,3 +45,26 @@ def test_window_through_tdc_and_max_combustion_coarse():
 def test_window_default_mesh():
     run = _window((450, 45), -30.0, 30.0)
     _check(run, 60)
+
+
+def test_a_window_starting_near_a_reversal_is_warned_of():
+    # A window's first solve is steady: from 0 deg at 225x23 both rings started on the film floor
+    # (top ring 1e-6 um), from -3 deg the top ring at 0.19 um against 0.88 um when the same
+    # angle is reached from -60 deg.  The warning names the setting and the speed.
+    import math as _m
+    import os
+
+    from pistontribo_ros.core.config import load_config as _load
+    from pistontribo_ros.core.cosim import STEADY_START_SPEED_FRACTION, steady_start_warning
+    from pistontribo_ros.core.kinematics import Kinematics
+    cfg = _load(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "f1_v10.yaml"))
+    assert steady_start_warning(cfg) is None  # the shipped -60 deg
+    kin = Kinematics(cfg.engine)
+    v_mean = 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+    for deg in (0.0, -3.0, 2.0, 180.0, 540.0):
+        v = abs(float(kin.series(_m.radians(deg)).x_dot_m_s))
+        assert v < STEADY_START_SPEED_FRACTION * v_mean, deg
+        msg = steady_start_warning(cfg, _m.radians(deg))
+        assert msg is not None and msg.startswith("simulation.start_deg:") and f"{v:.2f} m/s" in msg, (deg, msg)
+    for deg in (-60.0, -10.0, 90.0, 200.0):
+        assert steady_start_warning(cfg, _m.radians(deg)) is None, deg

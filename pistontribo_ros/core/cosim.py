@@ -254,6 +254,34 @@ def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, 
     return CoupledRun(stepper.records, reactions, trials, ok, msg, stepper.state, outcomes)
 
 
+STEADY_START_SPEED_FRACTION = 0.1  # a window starting below this fraction of the mean piston speed is warned of
+
+
+def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
+    """A warning (naming ``simulation.start_deg``) when a window starts near a reversal, or None.
+
+    A window's first solve is steady (no squeeze history), so each ring starts on the film that
+    carries its load at the start's sliding speed.  Near TDC or BDC that film is far too thin:
+    from 0 deg at 225x23 both rings started on the film floor (top ring 1e-6 um at 0 deg, still
+    0.06 um at 4 deg, against ~0.6 um in a run started at -60 deg), and from -3 deg (9.9 % of
+    the mean piston speed) the top ring started at 0.19 um against 0.88 um
+    (docs/paper_comparison.md, "Mesh or start?").  Warned below
+    ``STEADY_START_SPEED_FRACTION`` of the mean piston speed 2 s n."""
+    from .kinematics import Kinematics
+
+    th = cfg.simulation.start_rad if start_rad is None else float(start_rad)
+    kin = Kinematics(cfg.engine)
+    v = abs(float(kin.series(th).x_dot_m_s))
+    v_mean = 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+    if v >= STEADY_START_SPEED_FRACTION * v_mean:
+        return None
+    return (f"simulation.start_deg: the window starts at {math.degrees(th):g} deg, where the piston slides at "
+            f"{v:.2f} m/s ({100.0 * v / v_mean:.1f} % of the mean piston speed, {v_mean:.1f} m/s). The first "
+            f"solve is steady, so the rings start on the film that carries their load at that speed (near TDC "
+            f"or BDC, the film floor) and the first degrees of the window carry that start; start the window "
+            f"30-60 deg before the angles of interest")
+
+
 WARMUP_START_DEG = -60.0  # crank angle (from firing TDC, mod 720) where the warm-up's still piston starts
 
 

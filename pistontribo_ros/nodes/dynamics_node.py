@@ -40,6 +40,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from .. import __version__, layouts
 from ..core.config import to_flat_dict
+from ..core.cosim import steady_start_warning
 from ..core.errors import PistonTriboError
 from ..core.state import SIDES, Reaction
 from . import _msgs as M
@@ -277,6 +278,9 @@ class DynamicsNode(Node):
     # ------------------------------------------------------------------ exchange
     def _start_window(self):
         self.stepper = self._cosim().CoupledStepper(self.cfg, self.gas, initial=self.initial)
+        warn = steady_start_warning(self.cfg)
+        if warn:
+            self.get_logger().warning(warn)
         self.wall_t0 = time.perf_counter()
         self.trials = 0
         self.min_film = math.inf

@@ -355,8 +355,9 @@ class DynamicsNode(Node):
         if status == "iterate":
             self._send_trial()
             return
-        films = [r["min_film_m"] for r in sides if math.isfinite(r["min_film_m"])]
-        self.min_film = min([self.min_film, *films])
+        if status == "converged":  # a failed step's last exchange is a trial, not a converged film
+            films = [r["min_film_m"] for r in sides if math.isfinite(r["min_film_m"])]
+            self.min_film = min([self.min_film, *films])
         rec = self.stepper.converged_record()
         now = time.perf_counter()
         self.step_walls.append(now - self._t_step)

@@ -257,19 +257,15 @@ def execute(plan) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pistontribo_cli")
     # step: index of the last converged step received (None until the first, the initial state)
-    prog = {"step": None, "angle": None, "film": math.inf, "t0": None, "warmup": None, "status": None}
+    prog = {"step": None, "angle": None, "films": _StepFilms(), "t0": None, "warmup": None, "status": None}
     from std_msgs.msg import Float64MultiArray, String
 
     def on_state(msg):
         _take_state(prog, M.record_from_msg(msg))
 
-    films = _StepFilms()
-
     def on_reaction(side, msg):
         rec = M.record_from_msg(msg)
-        films.add(side, rec["step"], rec["iteration"], rec["min_film_m"])
-        prog["film"] = films.min_film_m()
-        prog["films"] = films
+        prog["films"].add(side, rec["step"], rec["iteration"], rec["min_film_m"])
 
     node.create_subscription(Float64MultiArray, layouts.STATE, on_state, M.topic_qos(layouts.STATE))
     for side in ("major", "minor"):
@@ -415,7 +411,8 @@ def _progress(prog, nsteps, tty):
     bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
     rate = step / (time.monotonic() - prog["t0"]) if prog["t0"] and step else 0.0
     ang = f"{prog['angle']:7.1f} deg" if prog["angle"] is not None else "   warm-up/start"
-    film = f"{prog['film'] * 1e6:6.2f} um" if math.isfinite(prog["film"]) else "     - um"
+    h = prog["films"].min_film_m()
+    film = f"{h * 1e6:6.2f} um" if math.isfinite(h) else "     - um"
     line = f"[{bar}] {step}/{nsteps} crank {ang}  {rate:5.2f} steps/s  min film {film}"
     print(("\r" + line) if tty else line, end="" if tty else "\n", flush=True)
 
@@ -434,9 +431,8 @@ def _summary(plan, prog, rc, reason, procs):
         last = ("no step converged yet (stopped while solving the initial state)" if prog["step"] is None
                 else f"last converged step {prog['step']}")
         print(f"  {last}; logs in {os.path.join(plan['out'], 'logs')}", file=sys.stderr)
-    film = prog["film"]
-    if prog.get("films") is not None:  # the converged steps only (a failed step's trials are not)
-        film = prog["films"].min_film_m(-1 if prog["step"] is None else prog["step"])
+    # the converged steps only (a failed step's trials are not)
+    film = prog["films"].min_film_m(-1 if prog["step"] is None else prog["step"])
     if math.isfinite(film):
         note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if film < 0 else ""
         print(f"minimum film over the window: {film * 1e6:.3f} um{note}")

@@ -83,7 +83,7 @@ def test_failed_run_summary_says_how_far_it_got(capsys, tmp_path, step, needle):
     # stopped while the initial state was still being solved (a paper-mesh step 0 takes minutes):
     # no state message arrived, so no step may be called converged
     plan = {"bag": str(tmp_path / "bag"), "out": str(tmp_path)}
-    prog = {"step": step, "angle": None, "film": float("inf"), "t0": None, "warmup": None, "status": None}
+    prog = {"step": step, "angle": None, "films": cli._StepFilms(), "t0": None, "warmup": None, "status": None}
     cli._summary(plan, prog, 1, "interrupted", {})
     err = capsys.readouterr().err
     assert "run FAILED: interrupted" in err and needle in err, err
@@ -121,14 +121,12 @@ def test_a_failed_step_is_not_reported_as_converged(capsys, tmp_path):
     # The dynamics node publishes the last state of a step that failed (eq. 22) with
     # converged = 0 before it stops; the summary said "last converged step 1" for a run whose
     # step 1 failed (120x12 from 0 deg).
-    prog = {"step": None, "angle": None, "film": float("inf"), "t0": None, "warmup": None, "status": None}
+    prog = {"step": None, "angle": None, "films": cli._StepFilms(), "t0": None, "warmup": None, "status": None}
     cli._take_state(prog, {"step": 0.0, "crank_angle_rad": 0.0, "converged": 1.0})
     cli._take_state(prog, {"step": 1.0, "crank_angle_rad": 0.01745, "converged": 0.0})
     assert prog["step"] == 0
-    films = cli._StepFilms()
-    films.add("major", 0, 0, 2.0e-6)
-    films.add("major", 1, 49, 0.0)  # a trial of the failed step
-    prog["films"], prog["film"] = films, films.min_film_m()
+    prog["films"].add("major", 0, 0, 2.0e-6)
+    prog["films"].add("major", 1, 49, 0.0)  # a trial of the failed step
     cli._summary({"bag": str(tmp_path / "bag"), "out": str(tmp_path)}, prog, 1,
                  "step 1 did not converge (eq. 22) in 50 iterations", {})
     out, err = capsys.readouterr()

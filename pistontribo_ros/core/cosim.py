@@ -23,6 +23,7 @@ import numpy as np
 from .config import Config
 from .dynamics import DynState, NewmarkStep, PistonDynamics
 from .errors import SolverInputError
+from .kinematics import Kinematics
 from .state import SIDES, PistonState, Reaction
 from .. import layouts
 
@@ -267,8 +268,6 @@ def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
     the mean piston speed) the top ring started at 0.19 um against 0.88 um
     (docs/paper_comparison.md, "Mesh or start?").  Warned below
     ``STEADY_START_SPEED_FRACTION`` of the mean piston speed 2 s n."""
-    from .kinematics import Kinematics
-
     th = cfg.simulation.start_rad if start_rad is None else float(start_rad)
     kin = Kinematics(cfg.engine)
     v = abs(float(kin.series(th).x_dot_m_s))

@@ -6,9 +6,9 @@ offsets solved in the bordered Newton system, each ring costing one more linear 
 Newton iteration.  This script runs the side solver of the co-simulation
 (pistontribo_ros.core.cosim.SideSolver) on the shipped config:
 
-* step 0 from the warm-up state at the window start (as ``pistontribo run`` does; the warm-up
-  runs first, in-process, on its coarse mesh) or, with ``--cold``, from the still, centred
-  piston of the window start without warm-up;
+* step 0 from the warm-up state at the window start, after the warm-up's lead-in states (a row
+  each), as ``pistontribo run`` does (the warm-up runs first, in-process, on its coarse mesh)
+  or, with ``--cold``, steady from the still, centred piston of the window start without warm-up;
 * then ``--trials`` trial solves of step 1 (the first Newton-Raphson trial states of the
   dynamics, each warm-started from the last solve).
 
@@ -91,19 +91,21 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
         return res
 
     try:
-        initial = None
+        initial, lead_in = None, ()
         if not cold:
             t = time.perf_counter()
             wu = warm_up(cfg, start_rad=start_rad)
             yield {"warmup": time.perf_counter() - t, "cycles": wu.cycles}
-            initial = wu.state
+            initial, lead_in = wu.state, wu.lead_in
         # after the warm-up: its own solves are not rows
         probe = _Probe()
         contact.solve_reynolds = timed
         st = CoupledStepper(cfg, start_rad=start_rad, end_rad=start_rad + 2 * step_rad, step_rad=step_rad,
                             initial=initial)
         sol = SideSolver(cfg, side, mesh)
-        sol.commit(0, st.initial_state())
+        sol.commit(0, st.initial_state(), lead_in=lead_in)  # the product's step 0: after the warm-up's lead-in
+        for k, lst in enumerate(lead_in):
+            yield dict(out.pop(0), label=f"lead-in {math.degrees(lst.crank_angle_rad):.1f}")
         yield dict(out.pop(), label="step 0")
         for k in range(trials):
             _, _, state = st.trial()

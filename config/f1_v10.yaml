@@ -135,3 +135,12 @@
       warmup_mesh_nx: 120
       warmup_mesh_ny: 12
       warmup_step_deg: 4.0           # choice: the periodic state, not the recorded window
+      lead_in_steps: 6               # choice: the last 6 warm-up steps (24 deg) before the window
+                                     # start are solved again on the window mesh with the warm-up's
+                                     # piston motion, so the first step has its squeeze history (the
+                                     # rings' film) instead of a steady solve; 0: steady first solve.
+                                     # Measured at 225x23 from -3 deg (top ring / oil ring film at
+                                     # -3 deg): 0 steps 0.192 / 2.59 um, 3: 0.975 / 5.12, 6: 0.973 /
+                                     # 5.58, 10: 0.970 / 5.75, 15: 0.969 / 5.85 (the oil ring
+                                     # remembers its start longest); at 1800x180 a lead-in step
+                                     # costs about one solve per side (~15-20 s)

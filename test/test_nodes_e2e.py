@@ -7,6 +7,7 @@ same order, so they agree to round-off; the margin covers only thread-count-depe
 in the numba kernels.
 """
 import json
+import math
 import subprocess
 
 import numpy as np
@@ -79,8 +80,9 @@ def test_dds_run_equals_in_process_run(ros_env, tmp_path):
 def test_dds_run_with_periodic_warm_up(ros_env, tmp_path):
     cfg = tmp_path / "warm.yaml"
     text = open(bagio.__file__.replace("pistontribo_ros/tools/bagio.py", "config/f1_v10.yaml")).read()
-    text = (text.replace("warmup_mesh_nx: 120", "warmup_mesh_nx: 40").replace("warmup_mesh_ny: 12", "warmup_mesh_ny: 6")
-            .replace("warmup_step_deg: 4.0", "warmup_step_deg: 8.0").replace("warmup_max_cycles: 8", "warmup_max_cycles: 2"))
+    # (a 40x6 warm-up mesh no longer resolves the 1 mm compression ring face, and 8 deg steps no
+    # longer converge: one cycle of the shipped warm-up)
+    text = text.replace("warmup_max_cycles: 8", "warmup_max_cycles: 1")
     cfg.write_text(text)
     out = tmp_path / "run"
     _run(ros_env, out, "--config", str(cfg), "--start-deg", "-2", "--end-deg", "0", timeout=900)
@@ -88,3 +90,18 @@ def test_dds_run_with_periodic_warm_up(ros_env, tmp_path):
     assert len(warm) == 1 and warm[0]["cycles"] >= 1 and "changes_m" in warm[0]
     states = _recs(out / "bag", layouts.STATE)
     assert states[0]["e_t_m"] == pytest.approx(warm[0]["e_t_m"], abs=1e-15)
+    # step 0 was solved after the report's lead-in (the last 6 of the 15 warm-up steps from -60 to -2 deg):
+    # the same solves in-process give the same step-0 reactions
+    from pistontribo_ros.core.config import load_config
+    from pistontribo_ros.core.cosim import SideSolver, lead_in_from_dict, state_from_record
+
+    lead_in = lead_in_from_dict(warm[0])
+    assert [math.degrees(s.crank_angle_rad) for s in lead_in] == pytest.approx([-2 - k * 58 / 15 for k in range(6, 0, -1)])
+    pcfg = load_config(out / "params.yaml")
+    for side in ("major", "minor"):
+        got = [r for r in _recs(out / "bag", layouts.side_topic(side, "reaction")) if int(r["step"]) == 0]
+        want = SideSolver(pcfg, side).commit(0, state_from_record(states[0]), lead_in=lead_in).record
+        steady = SideSolver(pcfg, side).commit(0, state_from_record(states[0])).record
+        for f in ("force_z_N", "moment_Nm", "compression_ring_min_film_m", "oil_ring_min_film_m"):
+            assert got[0][f] == pytest.approx(want[f], rel=1e-9, abs=1e-15), (side, f)
+        assert got[0]["compression_ring_min_film_m"] != pytest.approx(steady["compression_ring_min_film_m"], rel=0.05)

@@ -10,7 +10,9 @@ Protocol of one crank step n (from the converged state n-1):
   3. ``CoupledStepper.update(sum of both sides' reactions)`` -> 'iterate' | 'converged' | 'failed'
   4. on 'converged' (or 'failed', then the run stops): each side ``commit(n)`` makes its last
      solve the film history of the squeeze term, and publishes its fields.
-Step 0 is the initial state: ``SideSolver.commit(0, state)`` solves it without squeeze term.
+Step 0 is the initial state: ``SideSolver.commit(0, state)`` solves it without squeeze term, or,
+given the warm-up's last states before the window start (``WarmupResult.lead_in``), solves those
+first as its film history (``commit(0, state, lead_in=...)``, see ``SideSolver.commit``).
 """
 
 from __future__ import annotations
@@ -159,6 +161,7 @@ class SideSolver:
         self._last = None  # (step, iteration, SideResult, PistonState)
         self._committed_time = None
         self.committed = None  # SideOutcome of the last committed step
+        self.lead_in_outcomes = []  # SideOutcomes of the lead-in solves of the first commit (iteration < 0)
 
     def solve(self, step: int, iteration: int, state: PistonState) -> SideOutcome:
         dt = None if self._committed_time is None else state.time_s - self._committed_time
@@ -166,18 +169,40 @@ class SideSolver:
         self._last = (step, iteration, res, state)
         return self._outcome(step, iteration, res, state)
 
-    def commit(self, step: int, state: PistonState | None = None) -> SideOutcome:
+    def commit(self, step: int, state: PistonState | None = None, lead_in=()) -> SideOutcome:
         """Make step ``step`` the film history.  If the last solve is not of that step (step 0),
-        ``state`` is solved first (without squeeze term when nothing was committed before)."""
+        ``state`` is solved first (without squeeze term when nothing was committed before).
+
+        ``lead_in`` (first commit only): PistonStates before ``state`` (increasing time, e.g. the
+        warm-up's last steps, ``WarmupResult.lead_in``), each solved on this side's mesh and
+        committed in turn with the motion they prescribe, so that ``state``'s solve has the
+        squeeze term of a film history rather than being steady.  Only the first of them is
+        solved steady; their outcomes are kept in ``lead_in_outcomes`` (not published)."""
         if self._last is None or self._last[0] != step:
             if state is None:
                 raise SolverInputError(f"commit: step {step} was not solved and no state was given")
+            if lead_in:
+                self._lead_in(list(lead_in), state)
             self.solve(step, 0, state)
         st, it, res, state = self._last
         self.contact.commit()
         self._committed_time = state.time_s
         self.committed = self._outcome(st, it, res, state)
         return self.committed
+
+    def _lead_in(self, states, state):
+        if self._committed_time is not None:
+            raise SolverInputError("lead_in: only before the first commit")
+        t = [float(s.time_s) for s in states] + [float(state.time_s)]
+        if not all(b > a for a, b in zip(t[:-1], t[1:])):
+            raise SolverInputError(f"lead_in: times must increase and end before the state's ({t[-1]:g} s), got {t[:-1]}")
+        self.lead_in_outcomes = []
+        for k, st in enumerate(states):
+            dt = None if self._committed_time is None else st.time_s - self._committed_time
+            res = self.contact.solve(st, dt)
+            self.contact.commit()
+            self._committed_time = st.time_s
+            self.lead_in_outcomes.append(self._outcome(0, k - len(states), res, st))
 
     def _outcome(self, step, iteration, res, state) -> SideOutcome:
         r, sm = res.reaction, res.summary
@@ -219,8 +244,9 @@ class CoupledRun:
 
 def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, mesh=None,
                    initial: DynState | None = None, gas_pressure=None, on_step=None,
-                   keep_fields: bool = False) -> CoupledRun:
-    """The coupled loop without ROS: the reference for the DDS run and the engine of the warm-up."""
+                   keep_fields: bool = False, lead_in=()) -> CoupledRun:
+    """The coupled loop without ROS: the reference for the DDS run and the engine of the warm-up.
+    ``lead_in``: film history of step 0 (``WarmupResult.lead_in``, see ``SideSolver.commit``)."""
     stepper = CoupledStepper(cfg, gas_pressure, start_rad=start_rad, end_rad=end_rad, step_rad=step_rad,
                              initial=initial)
     sides = {s: SideSolver(cfg, s, mesh) for s in SIDES}
@@ -228,7 +254,7 @@ def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, 
     reactions = {s: [] for s in SIDES}
     outcomes = {s: [] for s in SIDES}
     for s, solver in sides.items():
-        out = solver.commit(0, init)
+        out = solver.commit(0, init, lead_in=lead_in)
         reactions[s].append(out.record)
         if keep_fields:
             outcomes[s].append(out)
@@ -259,26 +285,38 @@ STEADY_START_SPEED_FRACTION = 0.1  # a window starting below this fraction of th
 
 
 def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
-    """A warning (naming ``simulation.start_deg``) when a window starts near a reversal, or None.
+    """A warning (naming ``simulation.start_deg``) when a window's steady first solve falls near a
+    reversal, or None.
 
-    A window's first solve is steady (no squeeze history), so each ring starts on the film that
-    carries its load at the start's sliding speed.  Near TDC or BDC that film is far too thin:
-    from 0 deg at 225x23 both rings started on the film floor (top ring 1e-6 um at 0 deg, still
-    0.06 um at 4 deg, against ~0.6 um in a run started at -60 deg), and from -3 deg (9.9 % of
-    the mean piston speed) the top ring started at 0.19 um against 0.88 um
-    (docs/paper_comparison.md, "Mesh or start?").  Warned below
-    ``STEADY_START_SPEED_FRACTION`` of the mean piston speed 2 s n."""
-    th = cfg.simulation.start_rad if start_rad is None else float(start_rad)
+    Without a lead-in (``simulation.warmup`` off, or ``simulation.lead_in_steps`` 0) a window's
+    first solve is steady (no squeeze history), so each ring starts on the film that carries its
+    load at the start's sliding speed.  Near TDC or BDC that film is far too thin: from 0 deg at
+    225x23 both rings started on the film floor (top ring 1e-6 um at 0 deg, still 0.06 um at
+    4 deg, against ~0.6 um in a run started at -60 deg), and from -3 deg (9.9 % of the mean
+    piston speed) the top ring started at 0.19 um against 0.88 um (docs/paper_comparison.md,
+    "Mesh or start?").  With a lead-in, the steady solve is the first lead-in state's, that many
+    warm-up steps earlier.  Warned below ``STEADY_START_SPEED_FRACTION`` of the mean piston
+    speed 2 s n."""
+    th0 = cfg.simulation.start_rad if start_rad is None else float(start_rad)
+    span = _lead_in_span_rad(cfg, th0)
+    th = th0 - span
     kin = Kinematics(cfg.engine)
     v = abs(float(kin.series(th).x_dot_m_s))
     v_mean = 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
     if v >= STEADY_START_SPEED_FRACTION * v_mean:
         return None
-    return (f"simulation.start_deg: the window starts at {math.degrees(th):g} deg, where the piston slides at "
-            f"{v:.2f} m/s ({100.0 * v / v_mean:.1f} % of the mean piston speed, {v_mean:.1f} m/s). The first "
-            f"solve is steady, so the rings start on the film that carries their load at that speed (near TDC "
-            f"or BDC, the film floor) and the first degrees of the window carry that start; start the window "
-            f"30-60 deg before the angles of interest")
+    if span == 0.0:
+        where = f"the window starts at {math.degrees(th0):g} deg"
+        fix = ("start the window 30-60 deg before the angles of interest, or give it a lead-in (simulation.warmup "
+               "on, simulation.lead_in_steps > 0)")
+    else:
+        where = (f"the window starts at {math.degrees(th0):g} deg and its lead-in (simulation.lead_in_steps = "
+                 f"{cfg.simulation.lead_in_steps} warm-up steps) at {math.degrees(th) + 0.0:.1f} deg")
+        fix = "start the window at least 30 deg before the angles of interest, or change simulation.lead_in_steps"
+    return (f"simulation.start_deg: {where}, where the piston slides at {v:.2f} m/s ({100.0 * v / v_mean:.1f} % of "
+            f"the mean piston speed, {v_mean:.1f} m/s). That first solve is steady, so the rings start on the film "
+            f"that carries their load at that speed (near TDC or BDC, the film floor) and the first degrees "
+            f"carry that start; {fix}")
 
 
 WARMUP_START_DEG = -60.0  # crank angle (from firing TDC, mod 720) where the warm-up's still piston starts
@@ -295,12 +333,56 @@ class WarmupResult:
     state: DynState  # periodic state at the window start angle (step 0, time 0)
     mesh: tuple
     step_deg: float
+    # the warm-up's last ``simulation.lead_in_steps`` states before the window start (time_s < 0,
+    # relative to the start; crank angles continue down from the start): step 0's film history
+    lead_in: tuple = ()
 
     def as_dict(self) -> dict:
         return {"converged": self.converged, "cycles": self.cycles, "changes_m": list(self.changes_m),
                 "tolerance_m": self.tolerance_m, "e_t_m": float(self.state.e[0]), "e_b_m": float(self.state.e[1]),
                 "e_t_dot_m_s": float(self.state.e_dot[0]), "e_b_dot_m_s": float(self.state.e_dot[1]),
-                "mesh": list(self.mesh), "step_deg": self.step_deg}
+                "mesh": list(self.mesh), "step_deg": self.step_deg,
+                "lead_in": [{f: float(getattr(st, f)) for f in _STATE_KEYS} for st in self.lead_in]}
+
+
+_STATE_KEYS = tuple(PistonState.__dataclass_fields__)
+
+
+def lead_in_from_dict(info: dict) -> tuple:
+    """The lead-in states of a warm-up report (``WarmupResult.as_dict``, the JSON of
+    ``/pistontribo/warmup``); () when it has none.  Raises SolverInputError naming the entry."""
+    if not isinstance(info, dict):
+        raise SolverInputError(f"warm-up report: must be a JSON object, got {type(info).__name__}")
+    items = info.get("lead_in", [])
+    if not isinstance(items, list):
+        raise SolverInputError(f"warm-up lead_in: must be a list of states, got {type(items).__name__}")
+    out = []
+    for k, d in enumerate(items):
+        if not isinstance(d, dict):
+            raise SolverInputError(f"warm-up lead_in[{k}]: must be an object, got {type(d).__name__}")
+        vals = {}
+        for f in _STATE_KEYS:
+            v = d.get(f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise SolverInputError(f"warm-up lead_in[{k}].{f}: must be a finite number, got {v!r}")
+            vals[f] = float(v)
+        out.append(PistonState(**vals))
+    return tuple(out)
+
+
+def _lead_in_span_rad(cfg: Config, start: float) -> float:
+    """Crank angle covered by the lead-in states ``warm_up`` returns for a window at ``start``."""
+    sim = cfg.simulation
+    if not sim.warmup or sim.warmup_max_cycles < 1 or sim.lead_in_steps < 1:
+        return 0.0
+    step = math.radians(sim.warmup_step_deg)
+    lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
+    k = sim.lead_in_steps
+    if lead <= 1e-9:
+        return k * step
+    n = max(1, math.ceil(lead / step - 1e-9))
+    k1 = min(k, n)
+    return k1 * lead / n + (k - k1) * step
 
 
 def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cycle=None) -> WarmupResult:
@@ -325,11 +407,13 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
     changes = []
     converged = False
     cycle = 0
+    records = []  # converged state records of the last cycle (and the lead-in to the start)
     for cycle in range(1, sim.warmup_max_cycles + 1):
         run = run_in_process(cfg, start_rad=ref, end_rad=ref + 4 * math.pi, step_rad=step, mesh=mesh,
                              initial=state, gas_pressure=gas_pressure)
         if not run.success:
             raise SolverInputError(f"warm-up cycle {cycle}: {run.message}")
+        records = run.states
         new = run.final
         if state is not None:
             changes.append(float(np.max(np.abs(new.e - state.e))))
@@ -350,8 +434,21 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
                              initial=state, gas_pressure=gas_pressure)
         if not run.success:
             raise SolverInputError(f"warm-up lead-in from {math.degrees(ref):.1f} deg: {run.message}")
+        # its step 0 is the cycle's last state: the cycle's records moved to its time and angle
+        t_end, th_end = records[-1]["time_s"], records[-1]["crank_angle_rad"]
+        records = [dict(r, time_s=r["time_s"] - t_end, crank_angle_rad=r["crank_angle_rad"] - th_end + ref)
+                   for r in records] + run.states[1:]
         state = run.final
+    lead_in = ()
+    if records and sim.lead_in_steps > 0:
+        last = records[-1]
+        lead_in = tuple(
+            PistonState(time_s=r["time_s"] - last["time_s"],
+                        crank_angle_rad=start + (r["crank_angle_rad"] - last["crank_angle_rad"]),
+                        x_dot_m_s=r["x_dot_m_s"], e_t_m=r["e_t_m"], e_b_m=r["e_b_m"], e_t_dot_m_s=r["e_t_dot_m_s"],
+                        e_b_dot_m_s=r["e_b_dot_m_s"], gas_pressure_Pa=r["gas_pressure_Pa"])
+            for r in records[-1 - sim.lead_in_steps:-1])
     state = replace(state, step=0, time_s=0.0, theta_rad=start)
     cycles = cycle
     return WarmupResult(converged, cycles, tuple(changes), sim.warmup_tol_m, state, tuple(mesh),
-                        sim.warmup_step_deg)
+                        sim.warmup_step_deg, lead_in)

@@ -8,7 +8,10 @@ Thin wrapper of ``core.cosim.CoupledStepper`` (physics in core/).  Sequence:
    ``gas_input: bench`` builds a 720-deg trace from ``/bench/cylinder_pressure`` +
    ``/bench/crank`` (a replay node or a live bench; waits for one full cycle);
 3. periodic warm-up (``simulation.warmup``): whole cycles in-process on the coarse warm-up
-   mesh (``core.cosim.warm_up``), reported on ``/pistontribo/warmup`` (transient local);
+   mesh (``core.cosim.warm_up``), reported on ``/pistontribo/warmup`` (transient local) with
+   its last ``simulation.lead_in_steps`` states before the window start, which the lubrication
+   nodes solve on their mesh as step 0's film history (published before step 0 in every case:
+   ``{"disabled": true}`` without a warm-up);
 4. waits for both sides (their ``grid`` message) and, with ``wait_for_recorder``, the recorder;
 5. each step n: ``/clock`` and the converged state of step n-1 on ``/piston/state``, then trial
    states (n, k) on ``/piston/trial_state`` until both sides' reactions of (n, k) give eq. 22

@@ -5,6 +5,10 @@ Thin wrapper of ``core.cosim.SideSolver`` (physics in core/):
 * ``/piston/trial_state`` (step n, iteration k)  -> solve -> ``/lubrication/<side>/reaction``
   (REACTION_FIELDS, same (n, k)) and ``/lubrication/<side>/diagnostics`` (JSON: iterations,
   residual, wall time);
+* ``/pistontribo/warmup`` (the dynamics node's warm-up report, transient local): its ``lead_in``
+  states (the warm-up's last steps before the window start) are solved on this side's mesh
+  before step 0, as step 0's film history (``SideSolver.commit(0, state, lead_in)``); the
+  converged state of step 0 waits for that report;
 * ``/piston/state`` (converged step n) -> ``commit(n)`` (the squeeze term's film history), then
   the fields of that step as ``sensor_msgs/Image`` 32FC1 on ``/lubrication/<side>/pressure``,
   ``film``, ``deflection`` (stamp = simulated time of step n, frame_id = side), optionally
@@ -26,6 +30,7 @@ polls the context); the unfinished solve publishes nothing and the node exits.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -74,6 +79,7 @@ class LubricationNode(Node):
         cosim = importlib.import_module(self.get_parameter("cosim_module").value)
         SideSolver = cosim.SideSolver
         self._state_from_record = cosim.state_from_record
+        self._lead_in_from_dict = cosim.lead_in_from_dict
         mesh = (self.cfg.solver.mesh_nx, self.cfg.solver.mesh_ny)
         t0 = time.perf_counter()
         # a solve polls the context between Newton iterations: rclpy's SIGINT/SIGTERM handler
@@ -98,10 +104,13 @@ class LubricationNode(Node):
         self.last_key = None  # (n, k) of the last solve
         self.cache = {}  # (n, k) -> reaction message (answers resends)
         self.pending = None  # trial record waiting for the commit of its previous step
+        self.lead_in = None  # step 0's lead-in states, once the warm-up report has arrived
+        self.pending_state = None  # step 0's converged state waiting for the warm-up report
         self.create_subscription(Float64MultiArray, layouts.TRIAL_STATE, self._on_trial,
                                  M.topic_qos(layouts.TRIAL_STATE))
         self.create_subscription(Float64MultiArray, layouts.STATE, self._on_state, M.topic_qos(layouts.STATE))
         self.create_subscription(String, layouts.RUN_STATUS, self._on_status, M.topic_qos(layouts.RUN_STATUS))
+        self.create_subscription(String, layouts.WARMUP, self._on_warmup, M.topic_qos(layouts.WARMUP))
 
         if self.get_parameter("wait_for_recorder").value:
             self._wait_for_subscribers()
@@ -188,17 +197,43 @@ class LubricationNode(Node):
             "residual": r["residual"], "wall_time_s": r["wall_time_s"], "converged": bool(r["converged"]),
             "min_film_m": r["min_film_m"], "load_N": r["load_N"]}))
 
+    def _on_warmup(self, msg):
+        if self.lead_in is not None:
+            return
+        try:
+            info = json.loads(msg.data)
+            self.lead_in = self._lead_in_from_dict(info)
+        except (ValueError, PistonTriboError) as exc:
+            self._fail(f"warm-up report ({layouts.WARMUP}): {exc}")
+            return
+        if self.pending_state is not None:
+            pend, self.pending_state = self.pending_state, None
+            self._on_state(pend)
+
     def _on_state(self, msg):
         rec = M.record_from_msg(msg, layouts.STATE_FIELDS)
         n = int(rec["step"])
         if n <= self.committed_step:
             self.get_logger().warning(f"duplicate/stale converged state of step {n} ignored")
             return
+        if n == 0 and self.lead_in is None:
+            # the dynamics node publishes its warm-up report before the window starts, but two
+            # topics keep no order between them: step 0 waits for the report's lead-in
+            self.pending_state = msg
+            return
         try:
             if n == 0 or self.last_key is None or self.last_key[0] != n:
                 if n != 0:
                     self.get_logger().warning(f"converged state of step {n} without a solve of it: solving it")
-                out = self.solver.commit(n, self._state_from_record(rec))
+                t0 = time.perf_counter()
+                out = self.solver.commit(n, self._state_from_record(rec), lead_in=self.lead_in if n == 0 else ())
+                if n == 0 and self.lead_in:
+                    lo = self.solver.lead_in_outcomes
+                    ok = sum(bool(o.record["converged"]) for o in lo)
+                    deg = [math.degrees(s.crank_angle_rad) for s in self.lead_in]
+                    self.get_logger().info(
+                        f"{self.side} side: step 0 after a lead-in of {len(lo)} warm-up states ({deg[0]:.1f} to "
+                        f"{deg[-1]:.1f} deg, {ok} converged) in {time.perf_counter() - t0:.1f} s")
                 self._answer(n, int(rec["iteration"]), out)
             else:
                 out = self.solver.commit(n)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pistontribo_ros import layouts
-from pistontribo_ros.core.cosim import CoupledStepper, state_from_record  # noqa: F401 (re-exported)
+from pistontribo_ros.core.cosim import CoupledStepper, lead_in_from_dict, state_from_record  # noqa: F401 (re-exported)
 from pistontribo_ros.core.errors import SolveInterrupted
 from pistontribo_ros.core.state import SIDES, PistonState, Reaction, SideReaction, side_sign
 
@@ -81,8 +81,9 @@ class SideSolver:
                 raise SolveInterrupted(f"{self.side} side: solve stopped on request")
             time.sleep(min(0.05, max(t_end - time.monotonic(), 0.0)))
 
-    def commit(self, step, state=None):
-        if self._last is None or self._last[0] != step:
+    def commit(self, step, state=None, lead_in=()):
+        self.lead_in_outcomes = [self.solve(0, k - len(lead_in), st) for k, st in enumerate(lead_in)]
+        if lead_in or self._last is None or self._last[0] != step:
             self.solve(step, 0, state)
         self.committed = self._last[2]
         return self.committed

@@ -440,6 +440,15 @@ def _summary(plan, prog, rc, reason, procs):
     if w and not w.get("disabled"):
         print(f"warm-up: {w.get('cycles')} cycles, converged={w.get('converged')}, last change "
               f"{(w.get('changes_m') or [float('nan')])[-1] * 1e6:.3f} um (tol {w.get('tolerance_m', 0) * 1e6:.3f} um)")
+        lead = w.get("lead_in") or []
+        if lead:
+            deg = [math.degrees(s.get("crank_angle_rad", float("nan"))) for s in lead]
+            print(f"step 0 after a lead-in of {len(lead)} warm-up states ({deg[0]:.1f} to {deg[-1]:.1f} deg) on "
+                  f"the window's mesh")
+        else:
+            print("step 0 solved steady (no lead-in: simulation.lead_in_steps 0)")
+    elif w:
+        print("warm-up: off (step 0 solved steady from the still piston)")
     codes = {n: p.returncode for n, p in procs.items()}
     print("node exit codes: " + ", ".join(f"{n}={c}" for n, c in codes.items()))
 

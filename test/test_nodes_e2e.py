@@ -39,7 +39,8 @@ def test_dds_run_equals_in_process_run(ros_env, tmp_path):
     from pistontribo_ros.core.cosim import run_in_process
 
     out = tmp_path / "run"
-    _run(ros_env, out, "--start-deg", "-3", "--end-deg", "0", "--no-warmup")
+    r = _run(ros_env, out, "--start-deg", "-3", "--end-deg", "0", "--no-warmup")
+    assert "warm-up: off (step 0 solved steady from the still piston)" in r.stdout
     bag = out / "bag"
     info = bagio.bag_info(bag)
     assert info["complete"] and info["first_topic"] == layouts.RUN_INFO
@@ -85,7 +86,8 @@ def test_dds_run_with_periodic_warm_up(ros_env, tmp_path):
     text = text.replace("warmup_max_cycles: 8", "warmup_max_cycles: 1")
     cfg.write_text(text)
     out = tmp_path / "run"
-    _run(ros_env, out, "--config", str(cfg), "--start-deg", "-2", "--end-deg", "0", timeout=900)
+    r = _run(ros_env, out, "--config", str(cfg), "--start-deg", "-2", "--end-deg", "0", timeout=900)
+    assert "step 0 after a lead-in of 6 warm-up states (-25.2 to -5.9 deg) on the window's mesh" in r.stdout
     warm = [json.loads(m.data) for _t, _ty, _ts, m in bagio.iter_messages(out / "bag", topics=[layouts.WARMUP])]
     assert len(warm) == 1 and warm[0]["cycles"] >= 1 and "changes_m" in warm[0]
     states = _recs(out / "bag", layouts.STATE)

@@ -220,6 +220,8 @@ class LubricationNode(Node):
             # the dynamics node publishes its warm-up report before the window starts, but two
             # topics keep no order between them: step 0 waits for the report's lead-in
             self.pending_state = msg
+            self.get_logger().info(f"{self.side} side: step 0 arrived before the warm-up report ({layouts.WARMUP}, "
+                                   f"its lead-in): waiting for it")
             return
         try:
             if n == 0 or self.last_key is None or self.last_key[0] != n:

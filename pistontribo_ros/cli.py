@@ -265,7 +265,7 @@ def execute(plan) -> int:
 
     def on_reaction(side, msg):
         rec = M.record_from_msg(msg)
-        prog["films"].add(side, rec["step"], rec["iteration"], rec["min_film_m"])
+        prog["films"].add(side, rec["step"], rec["iteration"], rec["min_film_m"], rec.get("converged", 1.0) == 1.0)
 
     node.create_subscription(Float64MultiArray, layouts.STATE, on_state, M.topic_qos(layouts.STATE))
     for side in ("major", "minor"):
@@ -386,16 +386,37 @@ class _StepFilms:
     side's converged reaction of each step (the exchange with the highest iteration), not from
     the dynamics' trial states, whose films a later exchange of the same step corrects (a
     1800x180 run printed 0.102 um, a trial of step 4, while every converged film stayed above
-    0.175 um).  While a step is still iterating its latest exchange stands in for it."""
+    0.175 um).  While a step is still iterating its latest exchange stands in for it.  It also
+    counts each side's solves and names those that did not converge (a resent reaction counts
+    once)."""
 
     def __init__(self):
         self._latest = {}  # (side, step) -> (iteration, min_film_m)
+        self._solves = {}  # (side, step, iteration) -> converged
 
-    def add(self, side, step, iteration, min_film_m):
+    def add(self, side, step, iteration, min_film_m, converged=True):
         key = (side, int(step))
         have = self._latest.get(key)
         if have is None or iteration >= have[0]:
             self._latest[key] = (iteration, min_film_m)
+        self._solves[(side, int(step), int(iteration))] = bool(converged)
+
+    def solves_line(self):
+        """'side solves: ...' for the summary, or None before any reaction."""
+        if not self._solves:
+            return None
+        parts, bad_any = [], False
+        for side in sorted({k[0] for k in self._solves}):
+            keys = sorted(k for k in self._solves if k[0] == side)
+            bad = [k for k in keys if not self._solves[k]]
+            bad_any = bad_any or bool(bad)
+            txt = f"{side} {len(keys)}"
+            if bad:
+                named = ", ".join(f"step {n} exchange {i}" for _, n, i in bad[:5]) + (" ..." if len(bad) > 5 else "")
+                txt += f" ({len(bad)} not converged: {named})"
+            parts.append(txt)
+        tail = "; the dynamics iterated on with those reactions" if bad_any else ", every one converged"
+        return "side solves: " + ", ".join(parts) + tail
 
     def min_film_m(self, upto_step=None):
         """Over every step so far, or over the steps 0..upto_step (the converged ones)."""
@@ -436,6 +457,9 @@ def _summary(plan, prog, rc, reason, procs):
     if math.isfinite(film):
         note = " (< 0: the rigid skirt gap closed, asperities carry load there)" if film < 0 else ""
         print(f"minimum film over the window: {film * 1e6:.3f} um{note}")
+    solves = prog["films"].solves_line()
+    if solves:
+        print(solves)
     w = prog.get("warmup")
     if w and not w.get("disabled"):
         print(f"warm-up: {w.get('cycles')} cycles, converged={w.get('converged')}, last change "

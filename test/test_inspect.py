@@ -80,7 +80,7 @@ def _reaction(side, step, it, th, x_dot):
     vals = {f: 0.0 for f in layouts.REACTION_FIELDS}
     vals.update(step=step, iteration=it, time_s=th / OMEGA, crank_angle_rad=th, side_sign=sgn,
                 force_z_N=-sgn * 500 * k * (1 + 0.1 * d), moment_Nm=0.3 * k * math.sin(th),
-                friction_N=15 * k * math.cos(th), converged=float(it == 2), iterations=3 + it)
+                friction_N=15 * k * math.cos(th), converged=1.0, iterations=3 + it)
     vals["skirt_min_film_m"] = (20 + 0.3 * (d - 4) ** 2 / k) * 1e-6
     vals["oil_ring_min_film_m"] = (1.5 + 0.02 * (d + 1) ** 2 * k) * 1e-6
     vals["compression_ring_min_film_m"] = (1.0 + 0.01 * (d - 9) ** 2 + 0.2 * it) * 1e-6
@@ -115,7 +115,8 @@ def _f64_field(arr, step, time_s):
                                                data=np.ascontiguousarray(arr, dtype=np.float64).ravel())
 
 
-def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=False, last_step_failed=False):
+def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=False, last_step_failed=False,
+             unconverged=()):
     """Synthetic rosbag2/MCAP bag in the recorder's layouts; returns the bag directory."""
     cfg_text = Path(default_config_path()).read_text()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
@@ -156,8 +157,10 @@ def make_bag(path: Path, angles_deg=ANGLES_DEG, with_run_info=True, with_f64=Fal
                 st = _state(step, it, th)
                 put(layouts.TRIAL_STATE, F64, _record(layouts.STATE_FIELDS, st), ns + it)
                 for side in SIDES:
-                    put(layouts.side_topic(side, "reaction"), F64,
-                        _record(layouts.REACTION_FIELDS, _reaction(side, step, it, th, st["x_dot_m_s"])), ns + it)
+                    rec = _reaction(side, step, it, th, st["x_dot_m_s"])
+                    if (side, step, it) in unconverged:  # a solve that stopped at the iteration cap
+                        rec["converged"] = 0.0
+                    put(layouts.side_topic(side, "reaction"), F64, _record(layouts.REACTION_FIELDS, rec), ns + it)
             final = _state(step, 2, th)
             if last_step_failed and step == len(angles_deg) - 1:
                 final["converged"] = 0.0  # the dynamics node's last state of a step that failed (eq. 22)
@@ -228,6 +231,17 @@ def test_a_failed_last_step_is_named_and_left_out(tmp_path):
     assert f"not converged: step {n - 1} ({ANGLES_DEG[-1]:.1f} deg) after 2 iterations" in head
     cols = ins.timeseries_columns(run)
     assert len(cols["step"]) == n - 1 and cols["crank_angle_deg"][-1] == pytest.approx(ANGLES_DEG[-2])
+
+
+def test_side_solves_that_did_not_converge_are_named(tmp_path, bag):
+    p = make_bag(tmp_path / "capped", unconverged=(("minor", 1, 0), ("minor", 2, 1)))
+    run = ins.read_run(p)
+    assert run.unconverged_solves == {"major": [], "minor": [(1, 0), (2, 1)]}
+    head = "\n".join(ins.header_lines(run))
+    assert ("minor side: 2 solve(s) did not converge (step 1 exchange 0, step 2 exchange 1); the dynamics "
+            "iterated on with their reactions") in head
+    assert "major side:" not in head
+    assert "did not converge" not in "\n".join(ins.header_lines(ins.read_run(bag)))
 
 
 def test_converged_reaction_is_the_highest_iteration(bag, inspected):

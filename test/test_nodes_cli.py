@@ -132,3 +132,23 @@ def test_a_failed_step_is_not_reported_as_converged(capsys, tmp_path):
     out, err = capsys.readouterr()
     assert "last converged step 0" in err
     assert "minimum film over the window: 2.000 um" in out
+
+
+def test_the_summary_names_the_side_solves_that_did_not_converge(capsys, tmp_path):
+    # A non-converged trial solve (iteration cap) still feeds the dynamics' next iterate; the
+    # paper-mesh run with the steady start had two on the minor side that nothing reported.
+    prog = {"step": None, "angle": None, "films": cli._StepFilms(), "t0": None, "warmup": None, "status": None}
+    cli._take_state(prog, {"step": 0.0, "crank_angle_rad": 0.0, "converged": 1.0})
+    for side, step, it, ok in [("major", 0, 0, True), ("minor", 0, 0, True), ("major", 1, 0, True),
+                               ("minor", 1, 0, False), ("minor", 1, 0, False),  # a resend counts once
+                               ("major", 1, 1, True), ("minor", 1, 1, True)]:
+        prog["films"].add(side, step, it, 1e-6, ok)
+    cli._take_state(prog, {"step": 1.0, "crank_angle_rad": 0.01745, "converged": 1.0})
+    cli._summary({"bag": str(tmp_path / "bag"), "out": str(tmp_path)}, prog, 0, None, {})
+    out = capsys.readouterr().out
+    assert ("side solves: major 3, minor 3 (1 not converged: step 1 exchange 0); the dynamics iterated on "
+            "with those reactions") in out, out
+    films = cli._StepFilms()
+    films.add("major", 0, 0, 1e-6)
+    assert films.solves_line() == "side solves: major 1, every one converged"
+    assert cli._StepFilms().solves_line() is None

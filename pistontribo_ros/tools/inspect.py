@@ -168,6 +168,9 @@ class Run:
     config_errors: list = field(default_factory=list)  # why the params text in run_info was rejected
     n_trial_states: int = 0
     n_reaction_msgs: dict = field(default_factory=dict)
+    # side -> sorted (step, exchange) of the solves that did not converge (trials included: the
+    # dynamics iterated on with their reactions)
+    unconverged_solves: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
 
     @property
@@ -224,6 +227,8 @@ def read_run(bag_path) -> Run:
     done = {int(r["step"]) for r in run.states}
     for s in SIDES:
         run.n_reaction_msgs[s] = len(reactions[s])
+        run.unconverged_solves[s] = sorted({(int(r["step"]), int(r["iteration"])) for r in reactions[s]
+                                            if r.get("converged", 1.0) < 0.5})
         # only steps with a converged state: a failed step's, or an interrupted step's, last
         # exchange is a trial of the dynamics, not a converged reaction
         run.reactions[s] = [r for r in converged_by_step(reactions[s]) if int(r["step"]) in done]
@@ -1003,6 +1008,12 @@ def header_lines(run: Run) -> list:
         lines.append(f"not converged: step {int(r['step'])} ({math.degrees(r['crank_angle_rad']):.1f} deg) after "
                      f"{int(r['iteration'])} iterations (eq. 22); left out of the tables, the time series "
                      f"and the plots")
+    for s in SIDES:
+        bad = run.unconverged_solves.get(s) or []
+        if bad:
+            named = ", ".join(f"step {n} exchange {k}" for n, k in bad[:5]) + (" ..." if len(bad) > 5 else "")
+            lines.append(f"{s} side: {len(bad)} solve(s) did not converge ({named}); the dynamics iterated on "
+                         f"with their reactions")
     if run.status:
         st = run.status.get("state", "?")
         why = run.status.get("reason") or run.status.get("error") or run.status.get("message") or ""

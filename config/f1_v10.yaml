@@ -139,6 +139,8 @@
                                      # start are solved again on the window mesh with the warm-up's
                                      # piston motion, so the first step has its squeeze history (the
                                      # rings' film) instead of a steady solve; 0: steady first solve.
+                                     # Extended back by a step or two when its first state (solved
+                                     # steady) would be within 10 % of the mean piston speed of TDC/BDC.
                                      # Measured at 225x23 from -3 deg (top ring / oil ring film at
                                      # -3 deg): 0 steps 0.192 / 2.59 um, 3: 0.975 / 5.12, 6: 0.973 /
                                      # 5.58, 10: 0.970 / 5.75, 15: 0.969 / 5.85 (the oil ring

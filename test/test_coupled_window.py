@@ -51,12 +51,12 @@ def test_a_window_whose_steady_first_solve_is_near_a_reversal_is_warned_of():
     # Without a lead-in a window's first solve is steady: from 0 deg at 225x23 both rings
     # started on the film floor (top ring 1e-6 um), from -3 deg the top ring at 0.19 um against
     # 0.88 um when the same angle is reached from -60 deg.  With the shipped lead-in (6 warm-up
-    # steps) the steady solve is 24 deg earlier.  The warning names the setting and the speed.
+    # steps, more if the first would fall on a reversal) the steady solve is 24 deg or more earlier.  The warning names the setting and the speed.
     import math as _m
     import os
 
     from pistontribo_ros.core.config import load_config as _load
-    from pistontribo_ros.core.cosim import STEADY_START_SPEED_FRACTION, steady_start_warning
+    from pistontribo_ros.core.cosim import STEADY_START_SPEED_FRACTION, _lead_in_angles, steady_start_warning
     from pistontribo_ros.core.kinematics import Kinematics
     shipped = _load(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "f1_v10.yaml"))
     assert shipped.simulation.lead_in_steps == 6
@@ -66,10 +66,8 @@ def test_a_window_whose_steady_first_solve_is_near_a_reversal_is_warned_of():
     v_mean = 2.0 * kin.stroke_m * shipped.engine.speed_rpm / 60.0
     for cfg in (shipped, no_lead, no_warmup):
         assert steady_start_warning(cfg) is None  # the shipped -60 deg
-        for deg in (-60.0, -10.0, 90.0, 230.0):  # (a start at 200 deg has its 6-step lead-in at BDC)
+        for deg in (-60.0, -10.0, 90.0, 200.0):
             assert steady_start_warning(cfg, _m.radians(deg)) is None, deg
-    assert steady_start_warning(no_lead, _m.radians(200.0)) is None
-    assert "lead-in" in steady_start_warning(shipped, _m.radians(200.0))
     for deg in (0.0, -3.0, 2.0, 180.0, 540.0):
         v = abs(float(kin.series(_m.radians(deg)).x_dot_m_s))
         assert v < STEADY_START_SPEED_FRACTION * v_mean, deg
@@ -77,9 +75,16 @@ def test_a_window_whose_steady_first_solve_is_near_a_reversal_is_warned_of():
             msg = steady_start_warning(cfg, _m.radians(deg))
             assert msg is not None and msg.startswith("simulation.start_deg:") and f"{v:.2f} m/s" in msg, (deg, msg)
         assert steady_start_warning(shipped, _m.radians(deg)) is None, deg
-    # a start 24 deg after TDC puts the lead-in's steady solve at TDC itself
-    msg = steady_start_warning(shipped, _m.radians(24.0))
-    assert msg is not None and "lead-in" in msg and "at 0.0 deg" in msg and "0.00 m/s" in msg, msg
+    # a lead-in whose first (steady) state would fall on a reversal is extended back past it:
+    # from 24 deg the 6 steps would start at TDC itself, from 200 and 204 deg 4 deg before and at BDC
+    assert [round(_m.degrees(a), 9) for a in _lead_in_angles(shipped, _m.radians(24.0))] == \
+        [-4.0, 0.0, 4.0, 8.0, 12.0, 16.0, 20.0]
+    for deg in (24.0, 200.0, 204.0):
+        angles = _lead_in_angles(shipped, _m.radians(deg))
+        assert len(angles) > 6 and abs(float(kin.series(angles[0]).x_dot_m_s)) >= STEADY_START_SPEED_FRACTION * v_mean
+        assert abs(float(kin.series(angles[1]).x_dot_m_s)) < STEADY_START_SPEED_FRACTION * v_mean
+        assert steady_start_warning(shipped, _m.radians(deg)) is None
+    assert len(_lead_in_angles(shipped, _m.radians(-3.0))) == 6 and _lead_in_angles(no_lead, 0.0) == []
 
 
 def test_a_window_started_at_tdc_after_its_lead_in_converges_every_solve():

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from pistontribo_ros.core.config import Config
-from pistontribo_ros.core.cosim import WARMUP_START_DEG, _lead_in_span_rad, lead_in_from_dict, warm_up
+from pistontribo_ros.core.cosim import WARMUP_START_DEG, _lead_in_angles, lead_in_from_dict, warm_up
 from pistontribo_ros.core.errors import SolverInputError
 
 
@@ -26,7 +26,7 @@ def test_warm_up_for_a_window_starting_near_firing_tdc():
     # the gas pressure of their angles
     deg = [math.degrees(s.crank_angle_rad) for s in w.lead_in]
     assert deg == pytest.approx([-68.0, -64.0] + [-60.0 + 3.8 * k for k in range(15)], abs=1e-9)
-    assert math.radians(-3.0) - w.lead_in[0].crank_angle_rad == pytest.approx(_lead_in_span_rad(cfg, math.radians(-3.0)))
+    assert [s.crank_angle_rad for s in w.lead_in] == pytest.approx(_lead_in_angles(cfg, math.radians(-3.0)))
     omega = cfg.engine.speed_rpm * math.pi / 30.0
     for s in w.lead_in:
         assert s.time_s == pytest.approx((s.crank_angle_rad - math.radians(-3.0)) / omega, rel=1e-9)

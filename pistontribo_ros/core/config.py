@@ -190,7 +190,8 @@ class SimulationParams:
     warmup_mesh_ny: int = _f(12, 4, 2000, unit="")
     warmup_step_deg: float = _f(4.0, 0.0, 90.0, lo_open=True, unit="deg")
     lead_in_steps: int = _f(6, 0, 1000, unit="", doc="last warm-up steps before the window start replayed on the "
-                            "window mesh as the first solve's film history (0: steady first solve)")
+                            "window mesh as the first solve's film history (more if the first would fall on a reversal; 0: steady "
+                            "first solve)")
 
     @property
     def start_rad(self) -> float:

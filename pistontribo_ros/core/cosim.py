@@ -294,12 +294,14 @@ def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
     225x23 both rings started on the film floor (top ring 1e-6 um at 0 deg, still 0.06 um at
     4 deg, against ~0.6 um in a run started at -60 deg), and from -3 deg (9.9 % of the mean
     piston speed) the top ring started at 0.19 um against 0.88 um (docs/paper_comparison.md,
-    "Mesh or start?").  With a lead-in, the steady solve is the first lead-in state's, that many
-    warm-up steps earlier.  Warned below ``STEADY_START_SPEED_FRACTION`` of the mean piston
+    "Mesh or start?").  With a lead-in, the steady solve is the first lead-in state's, at least
+    that many warm-up steps earlier and kept off a reversal (``_lead_in_angles``), so only a window
+    without one is warned of.  Warned below ``STEADY_START_SPEED_FRACTION`` of the mean piston
     speed 2 s n."""
     th0 = cfg.simulation.start_rad if start_rad is None else float(start_rad)
-    span = _lead_in_span_rad(cfg, th0)
-    th = th0 - span
+    lead_in = _lead_in_angles(cfg, th0)
+    th = lead_in[0] if lead_in else th0
+    span = th0 - th
     kin = Kinematics(cfg.engine)
     v = abs(float(kin.series(th).x_dot_m_s))
     v_mean = 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
@@ -370,19 +372,29 @@ def lead_in_from_dict(info: dict) -> tuple:
     return tuple(out)
 
 
-def _lead_in_span_rad(cfg: Config, start: float) -> float:
-    """Crank angle covered by the lead-in states ``warm_up`` returns for a window at ``start``."""
+def _lead_in_angles(cfg: Config, start: float) -> list:
+    """Crank angles (rad, increasing) of the lead-in states ``warm_up`` returns for a window at
+    ``start``: the last ``simulation.lead_in_steps`` warm-up steps before it (the lead-in run's
+    steps of lead/n, then the last cycle's of ``warmup_step_deg``), extended back while the first
+    of them - the one solved steady - lies within ``STEADY_START_SPEED_FRACTION`` of the mean
+    piston speed of a reversal.  [] without a warm-up or with ``lead_in_steps`` 0."""
     sim = cfg.simulation
     if not sim.warmup or sim.warmup_max_cycles < 1 or sim.lead_in_steps < 1:
-        return 0.0
+        return []
     step = math.radians(sim.warmup_step_deg)
     lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
+    n = max(1, math.ceil(lead / step - 1e-9)) if lead > 1e-9 else 0
+    kin = Kinematics(cfg.engine)
+    v_min = STEADY_START_SPEED_FRACTION * 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+
+    def angle(k):  # the k-th state before the start
+        k1 = min(k, n)
+        return start - (k1 * lead / n if n else 0.0) - (k - k1) * step
+
     k = sim.lead_in_steps
-    if lead <= 1e-9:
-        return k * step
-    n = max(1, math.ceil(lead / step - 1e-9))
-    k1 = min(k, n)
-    return k1 * lead / n + (k - k1) * step
+    while abs(float(kin.series(angle(k)).x_dot_m_s)) < v_min and k < sim.lead_in_steps + 720.0 / sim.warmup_step_deg:
+        k += 1
+    return [angle(m) for m in range(k, 0, -1)]
 
 
 def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cycle=None) -> WarmupResult:
@@ -440,14 +452,15 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
                    for r in records] + run.states[1:]
         state = run.final
     lead_in = ()
-    if records and sim.lead_in_steps > 0:
+    count = len(_lead_in_angles(cfg, start))  # lead_in_steps, or more to keep its steady solve off a reversal
+    if records and count > 0:
         last = records[-1]
         lead_in = tuple(
             PistonState(time_s=r["time_s"] - last["time_s"],
                         crank_angle_rad=start + (r["crank_angle_rad"] - last["crank_angle_rad"]),
                         x_dot_m_s=r["x_dot_m_s"], e_t_m=r["e_t_m"], e_b_m=r["e_b_m"], e_t_dot_m_s=r["e_t_dot_m_s"],
                         e_b_dot_m_s=r["e_b_dot_m_s"], gas_pressure_Pa=r["gas_pressure_Pa"])
-            for r in records[-1 - sim.lead_in_steps:-1])
+            for r in records[-1 - count:-1])
     state = replace(state, step=0, time_s=0.0, theta_rad=start)
     cycles = cycle
     return WarmupResult(converged, cycles, tuple(changes), sim.warmup_tol_m, state, tuple(mesh),

@@ -372,14 +372,15 @@ def lead_in_from_dict(info: dict) -> tuple:
     return tuple(out)
 
 
-def _lead_in_angles(cfg: Config, start: float) -> list:
+def _lead_in_angles(cfg: Config, start: float, warm_up_called: bool = False) -> list:
     """Crank angles (rad, increasing) of the lead-in states ``warm_up`` returns for a window at
     ``start``: the last ``simulation.lead_in_steps`` warm-up steps before it (the lead-in run's
     steps of lead/n, then the last cycle's of ``warmup_step_deg``), extended back while the first
     of them - the one solved steady - lies within ``STEADY_START_SPEED_FRACTION`` of the mean
-    piston speed of a reversal.  [] without a warm-up or with ``lead_in_steps`` 0."""
+    piston speed of a reversal.  [] with ``lead_in_steps`` 0 or no warm-up cycle (and, unless
+    ``warm_up_called``, with ``simulation.warmup`` off: the run then does no warm-up)."""
     sim = cfg.simulation
-    if not sim.warmup or sim.warmup_max_cycles < 1 or sim.lead_in_steps < 1:
+    if (not sim.warmup and not warm_up_called) or sim.warmup_max_cycles < 1 or sim.lead_in_steps < 1:
         return []
     step = math.radians(sim.warmup_step_deg)
     lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
@@ -452,7 +453,7 @@ def warm_up(cfg: Config, *, start_rad=None, gas_pressure=None, mesh=None, on_cyc
                    for r in records] + run.states[1:]
         state = run.final
     lead_in = ()
-    count = len(_lead_in_angles(cfg, start))  # lead_in_steps, or more to keep its steady solve off a reversal
+    count = len(_lead_in_angles(cfg, start, True))  # lead_in_steps, or more to keep its steady solve off a reversal
     if records and count > 0:
         last = records[-1]
         lead_in = tuple(

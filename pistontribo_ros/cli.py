@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 
-from . import __version__
+from . import __version__, layouts
 
 EXIT_BAD_INPUT = 2
 
@@ -241,7 +241,6 @@ def execute(plan) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from . import layouts
     from .nodes import _msgs as M
 
     # the two sides solve in parallel: give each lubrication process half the cores for numba
@@ -412,8 +411,7 @@ class _StepFilms:
             bad_any = bad_any or bool(bad)
             txt = f"{side} {len(keys)}"
             if bad:
-                named = ", ".join(f"step {n} exchange {i}" for _, n, i in bad[:5]) + (" ..." if len(bad) > 5 else "")
-                txt += f" ({len(bad)} not converged: {named})"
+                txt += f" ({len(bad)} not converged: {layouts.exchanges_text((n, i) for _, n, i in bad)})"
             parts.append(txt)
         tail = "; the dynamics iterated on with those reactions" if bad_any else ", every one converged"
         return "side solves: " + ", ".join(parts) + tail

@@ -141,3 +141,12 @@ def sim_time_ns(time_s: float) -> int:
 
 def time_s_from_ns(ns: int) -> float:
     return ns * 1e-9 - SIM_TIME_ORIGIN_S
+
+
+# ----------------------------------------------------------------------------- exchanges
+def exchanges_text(keys, limit: int = 5) -> str:
+    """'step 3 exchange 1, step 4 exchange 0' for (step n, exchange k) keys (the first ``limit``,
+    then '...'): how the run summary and inspect name the exchanges of a list."""
+    keys = list(keys)
+    text = ", ".join(f"step {int(n)} exchange {int(k)}" for n, k in keys[:limit])
+    return text + (" ..." if len(keys) > limit else "")

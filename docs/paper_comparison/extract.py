@@ -13,7 +13,9 @@ def rows(path, angles):
         r = min(data, key=lambda d: abs(float(d["crank_angle_deg"]) - a))
         g = lambda k: float(r[k])  # noqa: E731
         yield {
-            "deg": g("crank_angle_deg"), "x_dot_m_s": g("x_dot_m_s"), "p_gas_MPa": g("gas_pressure_Pa") / 1e6,
+            # (-60 deg + 60 steps of 1 deg lands at 6.6e-14 deg)
+            "deg": round(g("crank_angle_deg"), 9) + 0.0, "x_dot_m_s": g("x_dot_m_s"),
+            "p_gas_MPa": g("gas_pressure_Pa") / 1e6,
             "tilt_mrad": g("tilt_rad") * 1e3, "e_t_um": g("e_t_m") * 1e6, "e_b_um": g("e_b_m") * 1e6,
             "major_load_kN": g("major_load_N") / 1e3, "major_skirt_load_kN": g("major_skirt_load_N") / 1e3,
             "major_skirt_peak_MPa": g("major_skirt_peak_pressure_Pa") / 1e6,

@@ -284,6 +284,11 @@ def run_in_process(cfg: Config, *, start_rad=None, end_rad=None, step_rad=None, 
 STEADY_START_SPEED_FRACTION = 0.1  # a window starting below this fraction of the mean piston speed is warned of
 
 
+def _mean_piston_speed_m_s(cfg: Config, kin: Kinematics) -> float:
+    """2 s n."""
+    return 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+
+
 def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
     """A warning (naming ``simulation.start_deg``) when a window's steady first solve falls near a
     reversal, or None.
@@ -294,31 +299,24 @@ def steady_start_warning(cfg: Config, start_rad=None) -> str | None:
     225x23 both rings started on the film floor (top ring 1e-6 um at 0 deg, still 0.06 um at
     4 deg, against ~0.6 um in a run started at -60 deg), and from -3 deg (9.9 % of the mean
     piston speed) the top ring started at 0.19 um against 0.88 um (docs/paper_comparison.md,
-    "Mesh or start?").  With a lead-in, the steady solve is the first lead-in state's, at least
-    that many warm-up steps earlier and kept off a reversal (``_lead_in_angles``), so only a window
+    "Mesh or start?").  With a lead-in the steady solve is the first lead-in state's, at least
+    that many warm-up steps earlier and kept off a reversal (``_lead_in_angles``): only a window
     without one is warned of.  Warned below ``STEADY_START_SPEED_FRACTION`` of the mean piston
     speed 2 s n."""
-    th0 = cfg.simulation.start_rad if start_rad is None else float(start_rad)
-    lead_in = _lead_in_angles(cfg, th0)
-    th = lead_in[0] if lead_in else th0
-    span = th0 - th
+    th = cfg.simulation.start_rad if start_rad is None else float(start_rad)
+    if _lead_in_angles(cfg, th):
+        return None  # the lead-in's first state, the steady solve, is kept off a reversal
     kin = Kinematics(cfg.engine)
     v = abs(float(kin.series(th).x_dot_m_s))
-    v_mean = 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+    v_mean = _mean_piston_speed_m_s(cfg, kin)
     if v >= STEADY_START_SPEED_FRACTION * v_mean:
         return None
-    if span == 0.0:
-        where = f"the window starts at {math.degrees(th0):g} deg"
-        fix = ("start the window 30-60 deg before the angles of interest, or give it a lead-in (simulation.warmup "
-               "on, simulation.lead_in_steps > 0)")
-    else:
-        where = (f"the window starts at {math.degrees(th0):g} deg and its lead-in (simulation.lead_in_steps = "
-                 f"{cfg.simulation.lead_in_steps} warm-up steps) at {math.degrees(th) + 0.0:.1f} deg")
-        fix = "start the window at least 30 deg before the angles of interest, or change simulation.lead_in_steps"
-    return (f"simulation.start_deg: {where}, where the piston slides at {v:.2f} m/s ({100.0 * v / v_mean:.1f} % of "
-            f"the mean piston speed, {v_mean:.1f} m/s). That first solve is steady, so the rings start on the film "
-            f"that carries their load at that speed (near TDC or BDC, the film floor) and the first degrees "
-            f"carry that start; {fix}")
+    return (f"simulation.start_deg: the window starts at {math.degrees(th):g} deg, where the piston slides at "
+            f"{v:.2f} m/s ({100.0 * v / v_mean:.1f} % of the mean piston speed, {v_mean:.1f} m/s), without a "
+            f"lead-in. Its first solve is steady, so the rings start on the film that carries their load at that "
+            f"speed (near TDC or BDC, the film floor) and the first degrees of the window carry that start; start "
+            f"the window 30-60 deg before the angles of interest, or give it a lead-in (simulation.warmup on, "
+            f"simulation.lead_in_steps > 0)")
 
 
 WARMUP_START_DEG = -60.0  # crank angle (from firing TDC, mod 720) where the warm-up's still piston starts
@@ -386,7 +384,7 @@ def _lead_in_angles(cfg: Config, start: float, warm_up_called: bool = False) -> 
     lead = (start - math.radians(WARMUP_START_DEG)) % (4 * math.pi)
     n = max(1, math.ceil(lead / step - 1e-9)) if lead > 1e-9 else 0
     kin = Kinematics(cfg.engine)
-    v_min = STEADY_START_SPEED_FRACTION * 2.0 * kin.stroke_m * cfg.engine.speed_rpm / 60.0
+    v_min = STEADY_START_SPEED_FRACTION * _mean_piston_speed_m_s(cfg, kin)
 
     def angle(k):  # the k-th state before the start
         k1 = min(k, n)

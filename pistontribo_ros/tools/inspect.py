@@ -1011,9 +1011,8 @@ def header_lines(run: Run) -> list:
     for s in SIDES:
         bad = run.unconverged_solves.get(s) or []
         if bad:
-            named = ", ".join(f"step {n} exchange {k}" for n, k in bad[:5]) + (" ..." if len(bad) > 5 else "")
-            lines.append(f"{s} side: {len(bad)} solve(s) did not converge ({named}); the dynamics iterated on "
-                         f"with their reactions")
+            lines.append(f"{s} side: {len(bad)} solve(s) did not converge ({layouts.exchanges_text(bad)}); the "
+                         f"dynamics iterated on with their reactions")
     if run.status:
         st = run.status.get("state", "?")
         why = run.status.get("reason") or run.status.get("error") or run.status.get("message") or ""

@@ -429,7 +429,11 @@ def _progress(prog, nsteps, tty):
     width = 30
     bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
     rate = step / (time.monotonic() - prog["t0"]) if prog["t0"] and step else 0.0
-    ang = f"{prog['angle']:7.1f} deg" if prog["angle"] is not None else "   warm-up/start"
+    if prog["angle"] is not None:
+        ang = f"{prog['angle']:7.1f} deg"
+    else:  # before step 0's state: the warm-up, then (paper mesh: minutes) the lead-in and step 0
+        w = prog.get("warmup")
+        ang = f"{'warm-up/start' if w is None else 'lead-in/step 0' if w.get('lead_in') else 'step 0':>16}"
     h = prog["films"].min_film_m()
     film = f"{h * 1e6:6.2f} um" if math.isfinite(h) else "     - um"
     line = f"[{bar}] {step}/{nsteps} crank {ang}  {rate:5.2f} steps/s  min film {film}"

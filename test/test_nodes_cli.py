@@ -152,3 +152,16 @@ def test_the_summary_names_the_side_solves_that_did_not_converge(capsys, tmp_pat
     films.add("major", 0, 0, 1e-6)
     assert films.solves_line() == "side solves: major 1, every one converged"
     assert cli._StepFilms().solves_line() is None
+
+
+def test_the_progress_line_says_what_runs_before_step_0(capsys):
+    # at the paper mesh the lead-in and step 0 take ~2 min after the warm-up: the line said
+    # "warm-up/start" through all of it
+    prog = {"step": None, "angle": None, "films": cli._StepFilms(), "t0": None, "warmup": None, "status": None}
+    seen = []
+    for w in (None, {"cycles": 2, "lead_in": [{"crank_angle_rad": -1.0}]}, {"disabled": True}):
+        prog["warmup"] = w
+        cli._progress(prog, 10, tty=False)
+        seen.append(capsys.readouterr().out)
+    assert "warm-up/start" in seen[0] and "lead-in/step 0" in seen[1] and " step 0 " in seen[2], seen
+    assert len({len(x) for x in seen}) == 1  # the same width

@@ -104,7 +104,7 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
                             initial=initial)
         sol = SideSolver(cfg, side, mesh)
         sol.commit(0, st.initial_state(), lead_in=lead_in)  # the product's step 0: after the warm-up's lead-in
-        for k, lst in enumerate(lead_in):
+        for lst in lead_in:
             yield dict(out.pop(0), label=f"lead-in {math.degrees(lst.crank_angle_rad):.1f}")
         yield dict(out.pop(), label="step 0")
         for k in range(trials):

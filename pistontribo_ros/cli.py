@@ -264,7 +264,7 @@ def execute(plan) -> int:
 
     def on_reaction(side, msg):
         rec = M.record_from_msg(msg)
-        prog["films"].add(side, rec["step"], rec["iteration"], rec["min_film_m"], rec.get("converged", 1.0) == 1.0)
+        prog["films"].add(side, rec["step"], rec["iteration"], rec["min_film_m"], rec.get("converged", 1.0) >= 0.5)
 
     node.create_subscription(Float64MultiArray, layouts.STATE, on_state, M.topic_qos(layouts.STATE))
     for side in ("major", "minor"):
@@ -468,9 +468,8 @@ def _summary(plan, prog, rc, reason, procs):
               f"{(w.get('changes_m') or [float('nan')])[-1] * 1e6:.3f} um (tol {w.get('tolerance_m', 0) * 1e6:.3f} um)")
         lead = w.get("lead_in") or []
         if lead:
-            deg = [math.degrees(s.get("crank_angle_rad", float("nan"))) for s in lead]
-            print(f"step 0 after a lead-in of {len(lead)} warm-up states ({deg[0]:.1f} to {deg[-1]:.1f} deg) on "
-                  f"the window's mesh")
+            angles = [s.get("crank_angle_rad", float("nan")) for s in lead]
+            print(f"step 0 after {layouts.lead_in_text(angles)} on the window's mesh")
         else:
             print("step 0 solved steady (no lead-in: simulation.lead_in_steps 0)")
     elif w:

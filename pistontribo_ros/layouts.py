@@ -8,6 +8,8 @@ authoritative order.  All values are SI (m, s, N, N m, Pa, rad).
 
 from __future__ import annotations
 
+import math
+
 # ----------------------------------------------------------------------------- topics
 CLOCK = "/clock"  # rosgraph_msgs/Clock, simulated time
 RUN_INFO = "/pistontribo/run_info"  # std_msgs/String, JSON: config text, version, solver settings
@@ -150,3 +152,10 @@ def exchanges_text(keys, limit: int = 5) -> str:
     keys = list(keys)
     text = ", ".join(f"step {int(n)} exchange {int(k)}" for n, k in keys[:limit])
     return text + (" ..." if len(keys) > limit else "")
+
+
+def lead_in_text(angles_rad) -> str:
+    """'a lead-in of 6 warm-up states (-84.0 to -64.0 deg)': how the lubrication node's log and
+    the run summary name step 0's lead-in (angles of its states, increasing)."""
+    deg = [math.degrees(float(a)) for a in angles_rad]
+    return f"a lead-in of {len(deg)} warm-up states ({deg[0]:.1f} to {deg[-1]:.1f} deg)"

@@ -30,7 +30,6 @@ polls the context); the unfinished solve publishes nothing and the node exits.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 
@@ -232,10 +231,9 @@ class LubricationNode(Node):
                 if n == 0 and self.lead_in:
                     lo = self.solver.lead_in_outcomes
                     ok = sum(bool(o.record["converged"]) for o in lo)
-                    deg = [math.degrees(s.crank_angle_rad) for s in self.lead_in]
-                    self.get_logger().info(
-                        f"{self.side} side: step 0 after a lead-in of {len(lo)} warm-up states ({deg[0]:.1f} to "
-                        f"{deg[-1]:.1f} deg, {ok} converged) in {time.perf_counter() - t0:.1f} s")
+                    text = layouts.lead_in_text([s.crank_angle_rad for s in self.lead_in])
+                    self.get_logger().info(f"{self.side} side: step 0 after {text}, {ok} of {len(lo)} converged, "
+                                           f"in {time.perf_counter() - t0:.1f} s")
                 self._answer(n, int(rec["iteration"]), out)
             else:
                 out = self.solver.commit(n)

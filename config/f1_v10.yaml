@@ -112,8 +112,8 @@
                                      # read as 0.1 %)
       residual_tol: 1.0e-2           # scaled Reynolds residual and each ring's relative load-
                                      # balance error: 1 %, as eq. 22 for the dynamics (choice:
-                                     # the EIN Jacobian omits d(h^3)/dp, so the last 1 % of a
-                                     # heavily loaded elastic ring converges only linearly)
+                                     # 1e-4 / 1e-3 took 168 s against 111 s for the 900x90
+                                     # -3..11 deg window, fewer exchanges but dearer solves)
       max_iterations: 100
       ein_radius: 2                  # near-field half width of the EIN Jacobian, nodes
       ambient_pressure_Pa: 0.0       # gauge pressure on the open edges (Reynolds BC)

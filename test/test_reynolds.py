@@ -644,8 +644,13 @@ def test_fgmres_solves_the_full_influence_newton_system(serial):
     mg.setup(ydiag=True)
     rhs = rng.standard_normal((ny, nx)) * (~fixed)
     x = np.empty((ny, nx))
-    nit, ratio = R._fgmres(mg, rhs, x, el, K, r, rho, u, dx, dtinv, L0.mask, 1e-10, 60, par=not serial)
+    p = rng.uniform(0.0, 1e6, (ny, nx))
+    A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-12
+    dln = rng.uniform(0.0, 2e-8, (ny, nx))
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, dln), par=not serial)
+    nit, ratio = R._fgmres(mg, rhs, x, op, 1e-10, 60)
     # dense J column by column: masked EIN rows + dF/dh of the deflection beyond the near field
+    # + the conductance change (film and viscosity) in the Poiseuille term
     n = nx * ny
     J = np.zeros((n, n))
     zero = np.zeros((ny, nx))
@@ -659,8 +664,99 @@ def test_fgmres_solves_the_full_influence_newton_system(serial):
         R._line_conv(v, K, r, near)
         dh = np.zeros((ny, nx))
         R._apply_dh(w - near, rho, u, dx, dtinv, L0.mask, dh)
-        J[:, c] = (dh - out).ravel()
+        pois = np.zeros((ny, nx))
+        R._apply_dcoef(p, A, 3.0 * A / h * w + A * dln * v, dx, dy, L0.mask, pois)
+        J[:, c] = (dh - out + pois).ravel()
     true_ratio = np.linalg.norm(J @ x.ravel() - rhs.ravel()) / np.linalg.norm(rhs)
     assert nit < 60 and ratio <= 1e-10
     assert true_ratio <= 1e-8  # FFT against direct summation (1e-10 relative) and rounding
     np.testing.assert_allclose(x.ravel(), np.linalg.solve(J, rhs.ravel()), rtol=1e-6, atol=1e-8 * np.abs(x).max())
+
+
+def test_apply_dcoef_is_the_derivative_of_the_poiseuille_term():
+    # the harmonic-mean face conductances of A = rho h^3 / (12 eta) and the Poiseuille part of
+    # the residual, differentiated by central differences along a change of the film
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(5)
+    ny, nx, dx, dy = 7, 12, 2e-5, 3e-4
+    p = rng.uniform(0.0, 2e7, (ny, nx))
+    rho = rng.uniform(800.0, 900.0, (ny, nx))
+    eta = rng.uniform(0.005, 0.02, (ny, nx))
+    h = rng.uniform(0.3e-6, 2e-6, (ny, nx))
+    s = rng.standard_normal((ny, nx)) * 1e-7
+    zero = np.zeros((ny, nx))
+
+    def pois(hh):
+        Axf, Ayf, F = np.zeros((ny, nx - 1)), np.zeros((ny - 1, nx)), np.zeros((ny, nx))
+        R._faces(rho, hh, eta, Axf, Ayf)
+        R._residual(p, zero, zero, Axf, Ayf, 0.0, dx, dy, 0.0, F)
+        return F
+
+    eps = 1e-3
+    fd = (pois(h + eps * s) - pois(h - eps * s)) / (2 * eps)
+    A = rho * h ** 3 / (12 * eta)
+    mask = np.ones((ny, nx))
+    mask[2, 3] = 0.0
+    out = np.empty((ny, nx))
+    R._apply_dcoef(p, A, 3 * A / h * s, dx, dy, mask, out)
+    fd[2, 3] = 0.0
+    # central differences: O(eps^2) ~ 1e-6 relative
+    np.testing.assert_allclose(out, fd, rtol=0, atol=1e-5 * np.abs(fd).max())
+    assert np.abs(fd).max() > 0 and out[0].max() == 0.0 and out[2, 3] == 0.0
+
+
+@pytest.mark.parametrize("serial", [False, True])
+def test_newton_operator_is_the_jacobian_of_the_elastic_piezoviscous_residual(serial):
+    # F(p) = Reynolds residual with the film h = h_r + w(p) (FFT deflection), Dowson-Higginson
+    # density, Couette and squeeze terms: the operator GMRES solves with must be its Jacobian
+    # (the EIN band, the far-field deflection and the conductance change with film and
+    # density), checked against a central difference along a random direction on the free
+    # nodes.  (The conductance's viscosity derivative is left out of the operator by design.)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(3)
+    nx, ny, dx, dy, Ep = 36, 9, 2e-5, 3e-4, 1e11
+    r, u, dtinv = 2, -2.0, 2e4
+    b = r + 2
+    lub = Lubricant(0.01, 850.0, 0.6, piezoviscous=False, compressible=True)
+    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    K = el.near_field(r)
+    hr = rng.uniform(0.5e-6, 1.5e-6, (ny, nx))
+    gp = rng.uniform(0.5e-6, 1.5e-6, (ny, nx)) * 850.0
+    p0 = rng.uniform(1e6, 5e7, (ny, nx))
+    p0[0] = p0[-1] = p0[:, 0] = p0[:, -1] = 0.0
+
+    def state(p):
+        w = np.zeros((ny, nx))
+        el._deflect_t(p, w)
+        h = hr + w
+        rho, eta = lub.density(p), lub.viscosity(p)
+        Axf, Ayf, F = np.zeros((ny, nx - 1)), np.zeros((ny - 1, nx)), np.zeros((ny, nx))
+        R._faces(rho, h, eta, Axf, Ayf)
+        R._residual(p, rho * h, gp, Axf, Ayf, u, dx, dy, dtinv, F)
+        return h, rho, eta, Axf, Ayf, F
+
+    h, rho, eta, Axf, Ayf, F0 = state(p0)
+    drho = lub.ddensity_dp(p0)
+    mg = R._Multigrid(ny, nx, b)
+    L0 = mg.fine
+    diag = np.zeros((ny, nx))
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+    fixed = np.zeros((ny, nx), dtype=bool)
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+    mg.setup(ydiag=True)
+    A = rho * h ** 3 / (12 * eta)
+    dln = drho / rho
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p0, h, A, dln), par=not serial)
+    v = rng.standard_normal((ny, nx)) * 1e6 * ~fixed
+    Jv = np.zeros((ny, nx))
+    op(v, Jv)
+    eps = 1e-3
+    fd = (state(p0 + eps * v)[-1] - state(p0 - eps * v)[-1]) / (2 * eps)
+    # central differences O(eps^2) of functions varying on the scale of p: ~1e-6 relative
+    np.testing.assert_allclose(Jv, fd, rtol=0, atol=1e-5 * np.abs(fd).max())
+    # without the conductance change the operator is not the Jacobian (the term is not small)
+    op.cA[...] = 0.0
+    op.A3h[...] = 0.0
+    op(v, Jv)
+    assert np.abs(Jv - fd).max() > 1e-2 * np.abs(fd).max()

@@ -73,7 +73,11 @@ squeeze terms with respect to density and - for elastic surfaces - the near-fiel
 pressure on deflection within ``ein_radius`` nodes along the x-line; the far-field deflection
 (and the y-neighbour influence, weaker by the grid anisotropy) converges through the outer
 iteration, where w is re-evaluated by FFT.  The Newton system with the full influence is solved
-by GMRES preconditioned with the EIN multigrid.  ``ein_far`` (default ``None``, adaptive) is the
+by GMRES preconditioned with the EIN multigrid; its operator (``_NewtonOperator``) adds to the
+EIN band the far-field deflection and the change of the Poiseuille conductances with the film
+(the whole deflection, d(h^3)/dp) and the density - without that term a thin, loaded ring film
+converged only linearly - but not with the viscosity (that derivative makes Newton diverge in
+a hard piezoviscous contact).  ``ein_far`` (default ``None``, adaptive) is the
 weight of the rest of the pressurised window's self-deflection lumped on the diagonal: the
 adaptive default starts with the near field alone - in a conformal, soft (piston skirt / ring)
 contact the far-field deflection is a global coupling that a lumped diagonal misrepresents
@@ -890,6 +894,36 @@ def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
             out[j, i] = u * c + dtinv * rho[j, i] * dh[j, i]
 
 
+@njit(cache=True)
+def _dharm(a1, a2, d1, d2):
+    """Change of the harmonic mean 2 a1 a2 / (a1 + a2) for changes d1, d2 of a1, a2."""
+    s = a1 + a2
+    if s <= 0.0:
+        return 0.0
+    return 2.0 * (a2 * a2 * d1 + a1 * a1 * d2) / (s * s)
+
+
+@njit(cache=True, parallel=True)
+def _apply_dcoef(p, A, dA, dx, dy, mask, out):
+    """out = dF/dA . dA: the Poiseuille part of the Reynolds residual under a change dA of the
+    node conductances A = rho h^3 / (12 eta) (through the film and the density), at the
+    pressure p; rows of free nodes only."""
+    ny, nx = p.shape
+    idx2 = 1.0 / (dx * dx)
+    idy2 = 1.0 / (dy * dy)
+    for j in prange(ny):
+        for i in range(nx):
+            if mask[j, i] == 0.0 or i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                out[j, i] = 0.0
+                continue
+            pc = p[j, i]
+            s = (_dharm(A[j, i], A[j, i + 1], dA[j, i], dA[j, i + 1]) * (p[j, i + 1] - pc)
+                 - _dharm(A[j, i - 1], A[j, i], dA[j, i - 1], dA[j, i]) * (pc - p[j, i - 1])) * idx2 \
+                + (_dharm(A[j, i], A[j + 1, i], dA[j, i], dA[j + 1, i]) * (p[j + 1, i] - pc)
+                   - _dharm(A[j - 1, i], A[j, i], dA[j - 1, i], dA[j, i]) * (pc - p[j - 1, i])) * idy2
+            out[j, i] = -s
+
+
 @njit(cache=True, parallel=True)
 def _line_conv(v, K, r, out):
     ny, nx = v.shape
@@ -937,6 +971,7 @@ _apply_mask_s = _serial_twin(_apply_mask)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
 _apply_dh_s = _serial_twin(_apply_dh)
+_apply_dcoef_s = _serial_twin(_apply_dcoef)
 _line_conv_s = _serial_twin(_line_conv)
 _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
@@ -1075,33 +1110,60 @@ class _Multigrid:
         return max_cycles, ratio
 
 
-def _fgmres(mg, b, x, elastic, K, r, rho, u, dx, dtinv, mask, rtol, maxit, par=True):
-    """Right-preconditioned GMRES for the full-influence Newton system.
+class _NewtonOperator:
+    """The Jacobian of the elastic Reynolds residual as a matrix-vector product:
 
-    Operator: J v = J_EIN v + dF/dh . (w(v) - K_EIN * v): the banded EIN Jacobian plus the
-    far-field deflection through the FFT.  Preconditioner: one multigrid V-cycle of J_EIN.
+        J v = J_EIN v + dF/dh_C . (w(v) - K_EIN * v) + dF/dA . dA(v),
+        dA(v) = A (3 w(v) / h + v drho/dp / rho),
+
+    with J_EIN the banded EIN Jacobian of the multigrid's fine level (Poiseuille operator at
+    frozen conductances, Couette and squeeze terms with the near-field deflection K_EIN), the
+    Couette and squeeze film derivative applied to the rest of the deflection (far field, FFT),
+    and the change of the Poiseuille conductances A = rho h^3 / (12 eta) with the film (the
+    whole deflection) and the density.  Without the film term the Newton step of a thin,
+    loaded ring film converges only linearly (19-21 iterations on the first trials of a
+    900x90 window, 8-13 with it).  The conductance's viscosity derivative is left out: in a
+    hard piezoviscous contact (Hertzian line contact of the tests) it makes Newton diverge,
+    while the ring and skirt trials converge as fast without it.  Rows of fixed nodes
+    (``mask`` = 0) are zero.  ``conductance``: (p, h, A, drho_dp / rho) at the iterate."""
+
+    def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True):
+        ny, nx = rho.shape
+        self.mg, self.elastic, self.K, self.r, self.rho = mg, elastic, K, r, rho
+        self.u, self.dx, self.dy, self.dtinv, self.mask = u, dx, dy, dtinv, mask
+        p, h, A, dln = conductance
+        self.p, self.A = p, A
+        self.A3h = 3.0 * A / h
+        self.cA = A * dln
+        self.k_conv, self.k_dh, self.k_dcoef = ((_line_conv, _apply_dh, _apply_dcoef) if par
+                                                else (_line_conv_s, _apply_dh_s, _apply_dcoef_s))
+        self.zero = np.zeros((ny, nx))
+        self.tmp, self.wv, self.near, self.Jv = (np.zeros((ny, nx)) for _ in range(4))
+        self.dA, self.pois = np.zeros((ny, nx)), np.zeros((ny, nx))
+
+    def __call__(self, v, out):
+        L0 = self.mg.fine
+        self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
+        self.elastic._deflect_t(v, self.wv)
+        np.multiply(self.A3h, self.wv, out=self.dA)
+        self.dA += self.cA * v
+        self.k_dcoef(self.p, self.A, self.dA, self.dx, self.dy, self.mask, self.pois)
+        self.k_conv(v, self.K, self.r, self.near)
+        np.subtract(self.wv, self.near, out=self.wv)
+        self.k_dh(self.wv, self.rho, self.u, self.dx, self.dtinv, self.mask, self.tmp)
+        np.subtract(self.tmp, self.Jv, out=out)
+        out += self.pois
+
+
+def _fgmres(mg, b, x, apply_J, rtol, maxit):
+    """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
+    :class:`_NewtonOperator`).  Preconditioner: one multigrid V-cycle of J_EIN.
     The Krylov basis and the preconditioned vectors live in two preallocated stacks, and each
     new vector is orthogonalised by classical Gram-Schmidt done twice (CGS2: two pairs of
     matrix-vector products over the stack instead of a Python loop of dot products and
     updates that allocate).  Returns (iterations, final relative residual estimate |g_k| / |b|)."""
     ny, nx = b.shape
     n = ny * nx
-    L0 = mg.fine
-    tmp = np.zeros((ny, nx))
-    wv = np.zeros((ny, nx))
-    near = np.zeros((ny, nx))
-    Jv = np.zeros((ny, nx))
-    k_conv, k_dh = (_line_conv, _apply_dh) if par else (_line_conv_s, _apply_dh_s)
-    zero = np.zeros((ny, nx))
-
-    def apply_J(v, out):
-        mg.residual(L0, zero, v, Jv)  # Jv = -J_EIN v
-        elastic._deflect_t(v, wv)
-        k_conv(v, K, r, near)
-        np.subtract(wv, near, out=wv)
-        k_dh(wv, rho, u, dx, dtinv, mask, tmp)
-        np.subtract(tmp, Jv, out=out)
-
     x[...] = 0.0
     bn = float(np.linalg.norm(b))
     if bn == 0.0:
@@ -1657,10 +1719,16 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 nonlocal nit_linear
                 nit_linear += mg.solve(bvec, xvec, rtol, mg_cycles, ref)[0]
         else:
-            def lin_solve(bvec, xvec, _K=K):
+            # node conductances at this iterate (eta = inf where the viscosity overflowed: a
+            # closed node, A = 0), for the conductance term of the GMRES operator
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                A_n = rho * h ** 3 / (12.0 * eta)
+            A_n[~np.isfinite(A_n)] = 0.0
+            op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, drho / rho), par)
+
+            def lin_solve(bvec, xvec):
                 nonlocal gm_ratio, nit_linear
-                k, ratio = _fgmres(mg, bvec, xvec, elastic, _K, r, rho, u, dx, dtinv, L0.mask, gm_rtol,
-                                   gm_maxit, par)
+                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit)
                 nit_linear += k
                 gm_ratio = ratio
         if line_lcp:  # (b = 1: rigid)

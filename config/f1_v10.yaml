@@ -123,6 +123,12 @@
       accel_tol: 0.01                # eq. 22: 1 %
       accel_floor_m_s2: 1.0          # absolute floor so eq. 22 is defined when an accel ~ 0
       max_iterations: 50
+      newton_step_limit_m: 5.0e-7    # choice: one Newton step of eq. 22 moves e_t, e_b by at most
+                                     # 0.5 um (~1 % of the clearance; a 2 deg step at the paper
+                                     # mesh moves the piston ~1.6 um, a converging correction
+                                     # 0.01-0.05 um): a Broyden Jacobian made near-singular by
+                                     # the reactions' solve tolerance sent one paper-mesh trial
+                                     # 15-18 um away, and its solve to the iteration cap
     simulation:
       start_deg: -60.0               # window start, deg from firing TDC
       end_deg: 90.0

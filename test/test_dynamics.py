@@ -155,3 +155,27 @@ def test_step_protocol_errors():
         st.update(Reaction(float("nan"), 0.0, 0.0))
     with pytest.raises(SolverInputError, match="not finished"):
         st.result()
+
+
+def test_a_newton_step_moves_the_piston_at_most_the_step_limit():
+    # a near-singular Jacobian (as a secant update on reactions carrying their solve tolerance
+    # can make) asks for a huge step: it is shortened to dynamics.newton_step_limit_m of e_t or
+    # e_b, not taken as converged, and the secant updates then converge the step
+    cfg = Config()
+    dyn = PistonDynamics(cfg)
+    fn = spring_damper_reaction(cfg)
+    lim = cfg.dynamics.newton_step_limit_m
+    st = NewmarkStep(dyn, dyn.initial(math.radians(10.0)), math.radians(1.0), jacobian=1e-9 * np.eye(2))
+    t0 = st.trial()
+    assert st.update(fn(t0)) == "iterate"
+    t1 = st.trial()
+    moved = np.abs([t1.e_t_m - t0.e_t_m, t1.e_b_m - t0.e_b_m])
+    assert moved.max() == pytest.approx(lim, rel=1e-9)
+    status = "iterate"
+    while status == "iterate":
+        status = st.update(fn(st.trial()))
+    assert status == "converged"
+    free = NewmarkStep(dyn, dyn.initial(math.radians(10.0)), math.radians(1.0), jacobian=1e-9 * np.eye(2))
+    free.step_limit = math.inf
+    free.update(fn(free.trial()))
+    assert abs(free.trial().e_t_m - t0.e_t_m) > 100 * lim  # what the limit stopped

@@ -176,6 +176,8 @@ class DynamicsParams:
     accel_tol: float = _f(0.01, 0.0, 1.0, lo_open=True, unit="", doc="eq. 22 (1 %)")
     accel_floor_m_s2: float = _f(1.0, 0.0, 1e6, unit="m/s^2", doc="absolute floor of eq. 22 near zero")
     max_iterations: int = _f(50, 1, 10000, unit="")
+    newton_step_limit_m: float = _f(0.5e-6, 0.0, 1e-3, lo_open=True, unit="m",
+                                    doc="largest change of e_t or e_b one eq. 22 Newton step may make")
 
 
 @dataclass(frozen=True)

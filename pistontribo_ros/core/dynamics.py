@@ -49,7 +49,10 @@ direct (fixed-point) iteration e''^{(k+1)} = M^-1 Q(e''^{(k)}) diverges for a lu
 its squeeze damping c ~ eta L^3 B / h^3 ~ 1e6 N s/m gives an iteration gain c gamma dt / m >> 1
 at 1 deg steps.  We therefore iterate with Newton on R(a) = M a - Q(a) = 0 using a
 finite-difference Jacobian (two extra film evaluations) refreshed by Broyden updates and carried
-from step to step; the convergence test is eq. 22 unchanged.  The iteration cap reports
+from step to step; the convergence test is eq. 22 unchanged.  A Newton step moves e_t, e_b by at
+most ``newton_step_limit_m`` (a trust radius: the reactions carry their solve tolerance, and a
+secant update on them can make the Jacobian near-singular), and never out of the clearance;
+a shortened step does not count as converged.  The iteration cap reports
 non-convergence in the step record (``converged = False``), it never hides it.
 """
 
@@ -202,6 +205,7 @@ class NewmarkStep:
         self.loads = dyn.loads(self.theta)
         d = dyn.cfg.dynamics
         self.tol, self.floor, self.max_iter = d.accel_tol, d.accel_floor_m_s2, d.max_iterations
+        self.step_limit = d.newton_step_limit_m
         self.a = self._limited(prev.e_ddot.copy(), prev.e_ddot.copy())
         self.J = None if jacobian is None else np.array(jacobian, float)
         self._fd = []  # pending finite-difference evaluations: list of (a, column index or None)
@@ -222,6 +226,15 @@ class NewmarkStep:
     def _fd_delta(self):
         # perturb the acceleration so the position moves by 1e-3 of the clearance
         return 1e-3 * self.dyn.cfg.piston.radial_clearance_m / (self.dyn.beta * self.dt ** 2)
+
+    def _trusted(self, a_from, a_to):
+        """Scale the step a_from -> a_to so that neither e_t nor e_b moves by more than
+        ``dynamics.newton_step_limit_m`` (e = ... + beta dt^2 e'', Newmark)."""
+        step = a_to - a_from
+        de = self.dyn.beta * self.dt ** 2 * float(np.max(np.abs(step)))
+        if de > self.step_limit:
+            return a_from + step * (self.step_limit / de)
+        return a_to
 
     def _limited(self, a_from, a_to):
         """Shorten the step a_from -> a_to until the predicted skirt stays in the clearance.
@@ -279,10 +292,13 @@ class NewmarkStep:
             a_new = a0 - np.linalg.solve(self.J, r0)
         except np.linalg.LinAlgError:
             a_new = np.linalg.solve(self.dyn.mass_matrix, self.dyn.generalized_force(self.loads, self.last_reaction))
+        a_full = a_new
+        a_new = self._trusted(a0, a_new)
         a_new = self._limited(a0, a_new)
         change = np.abs(a_new - self.a)
         scale = np.maximum(np.abs(a_new), self.floor)
-        converged = bool(np.all(change <= self.tol * scale))
+        # a shortened step is never taken as converged
+        converged = bool(np.all(change <= self.tol * scale)) and np.array_equal(a_new, a_full)
         self.a = a_new
         self._eval_a = a_new.copy()
         if converged:

@@ -51,8 +51,8 @@ at 1 deg steps.  We therefore iterate with Newton on R(a) = M a - Q(a) = 0 using
 finite-difference Jacobian (two extra film evaluations) refreshed by Broyden updates and carried
 from step to step; the convergence test is eq. 22 unchanged.  A Newton step moves e_t, e_b by at
 most ``newton_step_limit_m`` (a trust radius: the reactions carry their solve tolerance, and a
-secant update on them can make the Jacobian near-singular), and never out of the clearance;
-a shortened step does not count as converged.  The iteration cap reports
+secant update on them can make the Jacobian near-singular; a step so shortened does not count
+as converged), and never out of the clearance.  The iteration cap reports
 non-convergence in the step record (``converged = False``), it never hides it.
 """
 
@@ -229,7 +229,8 @@ class NewmarkStep:
 
     def _trusted(self, a_from, a_to):
         """Scale the step a_from -> a_to so that neither e_t nor e_b moves by more than
-        ``dynamics.newton_step_limit_m`` (e = ... + beta dt^2 e'', Newmark)."""
+        ``dynamics.newton_step_limit_m`` (e = ... + beta dt^2 e'', Newmark); returns ``a_to``
+        itself when it is within."""
         step = a_to - a_from
         de = self.dyn.beta * self.dt ** 2 * float(np.max(np.abs(step)))
         if de > self.step_limit:
@@ -292,13 +293,13 @@ class NewmarkStep:
             a_new = a0 - np.linalg.solve(self.J, r0)
         except np.linalg.LinAlgError:
             a_new = np.linalg.solve(self.dyn.mass_matrix, self.dyn.generalized_force(self.loads, self.last_reaction))
-        a_full = a_new
-        a_new = self._trusted(a0, a_new)
-        a_new = self._limited(a0, a_new)
+        a_trusted = self._trusted(a0, a_new)
+        shortened = a_trusted is not a_new
+        a_new = self._limited(a0, a_trusted)
         change = np.abs(a_new - self.a)
         scale = np.maximum(np.abs(a_new), self.floor)
-        # a shortened step is never taken as converged
-        converged = bool(np.all(change <= self.tol * scale)) and np.array_equal(a_new, a_full)
+        # a step shortened to the trust radius is never taken as converged
+        converged = bool(np.all(change <= self.tol * scale)) and not shortened
         self.a = a_new
         self._eval_a = a_new.copy()
         if converged:

@@ -1146,7 +1146,8 @@ class _NewtonOperator:
         self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
         self.elastic._deflect_t(v, self.wv)
         np.multiply(self.A3h, self.wv, out=self.dA)
-        self.dA += self.cA * v
+        np.multiply(self.cA, v, out=self.pois)  # (pois: scratch until k_dcoef writes it)
+        self.dA += self.pois
         self.k_dcoef(self.p, self.A, self.dA, self.dx, self.dy, self.mask, self.pois)
         self.k_conv(v, self.K, self.r, self.near)
         np.subtract(self.wv, self.near, out=self.wv)

@@ -14,9 +14,12 @@ Newton iteration.  This script runs the side solver of the co-simulation
 
 For each solve it prints the wall time, Newton iterations, linear iterations (GMRES iterations
 when elastic, multigrid V-cycles when rigid), the ring loads, the minimum film, and the wall
-time of the linear solves split into the Newton system and the ring-sensitivity systems
-(measured by wrapping the solver's private linear solvers; the split relies on their call
-order, one Newton system then one system per ring each iteration, and prints '-' otherwise).
+time of the linear solves split into the Newton system and the rings' share (measured by
+wrapping the solver's private linear solvers).  Elastic: one bordered GMRES per Newton
+iteration solves the pressure with the ring offsets; the rings' share is the set-up of its
+border (one V-cycle per ring).  Rigid: the rings' share is the Schur complement's multigrid
+solves, one per ring after each Newton system (the split relies on that call order and prints
+'-' otherwise).
 
 Usage: python bench/ringpack.py [--mesh NXxNY] [--side major|minor] [--start-deg D]
                                 [--step-deg D] [--trials N] [--cold] [--config PATH]
@@ -42,13 +45,20 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 class _Probe:
-    """Times the solver's linear solves (GMRES when elastic, multigrid when rigid) per call."""
+    """Times the solver's linear solves (GMRES when elastic, multigrid when rigid) per call, and
+    the set-up of the elastic solves' ring border (``border``, summed)."""
 
     def __init__(self):
         self.calls = []
-        self._orig = (reynolds._fgmres, reynolds._Multigrid.solve)
-        fg, mgs = self._orig
+        self.border = 0.0
+        self._orig = (reynolds._fgmres, reynolds._Multigrid.solve, reynolds._Border.__init__)
+        fg, mgs, binit = self._orig
         probe = self
+
+        def border_init(self_, *a, **k):
+            t = time.perf_counter()
+            binit(self_, *a, **k)
+            probe.border += time.perf_counter() - t
 
         def fgmres(*a, **k):
             t = time.perf_counter()
@@ -64,9 +74,10 @@ class _Probe:
 
         reynolds._fgmres = fgmres
         reynolds._Multigrid.solve = mg_solve
+        reynolds._Border.__init__ = border_init
 
     def close(self):
-        reynolds._fgmres, reynolds._Multigrid.solve = self._orig
+        reynolds._fgmres, reynolds._Multigrid.solve, reynolds._Border.__init__ = self._orig
 
 
 def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
@@ -77,13 +88,16 @@ def rows(cfg, mesh, side, start_rad, step_rad, trials, cold):
 
     def timed(*a, **k):
         probe.calls.clear()
+        probe.border = 0.0
         t = time.perf_counter()
         res = orig(*a, **k)
         wall = time.perf_counter() - t
         nreg = len(k.get("floating", ()))
         per = 1 + nreg
         split = None
-        if len(probe.calls) == per * res.nit:
+        if probe.border > 0.0:  # elastic: one bordered system per iteration
+            split = (sum(probe.calls), probe.border)
+        elif len(probe.calls) == per * res.nit:
             newton = sum(probe.calls[0::per])
             split = (newton, sum(probe.calls) - newton)
         out.append(dict(wall=wall, nit=res.nit, lin=res.nit_linear, ok=res.success, loads=res.region_loads_N,

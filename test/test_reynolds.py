@@ -616,11 +616,12 @@ def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial
     assert not got[np.ix_(free, ~free)].any() and not ref[:, ~free].any()
 
 
-@pytest.mark.parametrize("serial", [False, True])
-def test_fgmres_solves_the_full_influence_newton_system(serial):
+@pytest.mark.parametrize("serial, nreg", [(False, 0), (True, 0), (False, 1), (False, 2), (True, 2)])
+def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     # the elastic Newton step: J = J_EIN + dF/dh (K - K_near) with the far field through the
     # FFT; GMRES (V-cycle of J_EIN as preconditioner) must return x with |J x - b| at the
-    # tolerance it reports, checked against J built densely from the direct-summation kernel
+    # tolerance it reports, checked against J built densely from the direct-summation kernel.
+    # With nreg floating regions the system is bordered: J x + S dc = b, a_k . x = q_k.
     from pistontribo_ros.core import reynolds as R
     from pistontribo_ros.core.elastic import deflection_direct
     rng = np.random.default_rng(11)
@@ -648,7 +649,14 @@ def test_fgmres_solves_the_full_influence_newton_system(serial):
     A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-12
     dln = rng.uniform(0.0, 2e-8, (ny, nx))
     op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, dln), par=not serial)
-    nit, ratio = R._fgmres(mg, rhs, x, op, 1e-10, 60)
+    border = None
+    if nreg:
+        cols = [rng.standard_normal((ny, nx)) * (~fixed) * 1e3 for _ in range(nreg)]
+        rows = [rng.uniform(0.0, 1e-6, (ny, nx)) * (np.arange(ny)[:, None] % nreg == k) for k in range(nreg)]
+        q = rng.uniform(-1.0, 1.0, nreg) * 1e-7
+        border = R._Border(mg, cols, rows, q, float(np.linalg.norm(rhs)), np.full(nreg, 1e-6))
+        assert not border.degenerate
+    nit, ratio = R._fgmres(mg, rhs, x, op, 1e-10, 60, border)
     # dense J column by column: masked EIN rows + dF/dh of the deflection beyond the near field
     # + the conductance change (film and viscosity) in the Poiseuille term
     n = nx * ny
@@ -667,10 +675,21 @@ def test_fgmres_solves_the_full_influence_newton_system(serial):
         pois = np.zeros((ny, nx))
         R._apply_dcoef(p, A, 3.0 * A / h * w + A * dln * v, dx, dy, L0.mask, pois)
         J[:, c] = (dh - out + pois).ravel()
-    true_ratio = np.linalg.norm(J @ x.ravel() - rhs.ravel()) / np.linalg.norm(rhs)
     assert nit < 60 and ratio <= 1e-10
+    if nreg:  # the bordered matrix [[J, S], [a^T, 0]] and its solution (x, dc)
+        J = np.block([[J, np.stack([c.ravel() for c in cols], axis=1)],
+                      [np.stack([a.ravel() for a in rows]), np.zeros((nreg, nreg))]])
+        sol, b_full = np.concatenate([x.ravel(), border.dc]), np.concatenate([rhs.ravel(), q])
+        ref = np.linalg.solve(J, b_full)
+        np.testing.assert_allclose(border.dc, ref[n:], rtol=1e-6)
+        loads = np.stack([a.ravel() for a in rows]) @ x.ravel()
+        np.testing.assert_allclose(loads, q, rtol=1e-6)  # the linearised region loads are met
+    else:
+        sol, b_full = x.ravel(), rhs.ravel()
+        ref = np.linalg.solve(J, b_full)
+    true_ratio = np.linalg.norm(J[:n] @ sol - b_full[:n]) / np.linalg.norm(rhs)
     assert true_ratio <= 1e-8  # FFT against direct summation (1e-10 relative) and rounding
-    np.testing.assert_allclose(x.ravel(), np.linalg.solve(J, rhs.ravel()), rtol=1e-6, atol=1e-8 * np.abs(x).max())
+    np.testing.assert_allclose(x.ravel(), ref[:n], rtol=1e-6, atol=1e-8 * np.abs(x).max())
 
 
 def test_apply_dcoef_is_the_derivative_of_the_poiseuille_term():

@@ -94,8 +94,12 @@ The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
-the piston grid (dx << dy).  Floating offsets enter a bordered Newton system (Schur
-complement with one extra multigrid solve per region).  A solve that has not converged after
+the piston grid (dx << dy).  Floating offsets enter a bordered Newton system: with rigid
+surfaces by its Schur complement (one extra multigrid solve per region); elastic, as extra
+unknowns of the one GMRES solve (``_Border``: block-LU preconditioner with the V-cycle, one
+more V-cycle per region to set it up) - a Schur complement there costs one GMRES solve per
+region (a 450x45 ring-pack side solve spent 2/3 of its linear-solve time on them).  A solve
+that has not converged after
 40 Newton iterations, with a load error above ``residual_tol`` in one of the last 8, switches
 the offsets to an outer iteration: they are held while the
 pressure converges, then moved by a Broyden step on the region loads (started from the last
@@ -1156,23 +1160,75 @@ class _NewtonOperator:
         out += self.pois
 
 
-def _fgmres(mg, b, x, apply_J, rtol, maxit):
+class _Border:
+    """The floating offsets as extra unknowns of the elastic Newton system (bordered GMRES).
+
+    The Newton step (dp, dc) of a solve with floating regions satisfies
+    ``J dp + sum_k s_k dc_k = r`` and ``a_k . dp = q_k`` (s_k = dF/dc_k on the free rows,
+    a_k = area * mask_k: the linearised region load).  Solved by one GMRES on the bordered
+    system instead of one GMRES per region plus one for the pressure (the Schur complement of
+    the rigid path), with the block-LU preconditioner that takes M = one V-cycle of J_EIN for
+    J: ``z = M^-1 r, y = Sigma^-1 (a . z - q), z -= Zt y`` with ``Zt_k = M^-1 s_k`` and
+    ``Sigma = a . Zt`` (m x m), which satisfies the load rows exactly, so the bordered system
+    converges as the pressure system alone.  The load rows are scaled by ``c_k`` so that their
+    right-hand side weighs as much as the pressure rows' in the GMRES norm.  ``degenerate``:
+    Sigma is singular (a region without pressure: its columns vanish); the caller then solves
+    without the border."""
+
+    def __init__(self, mg, cols, rows, q, r_norm, targets):
+        m = len(cols)
+        ny, nx = cols[0].shape
+        self.m = m
+        self.S = np.stack(cols).reshape(m, ny * nx)
+        self.A = np.stack(rows).reshape(m, ny * nx)
+        self.q = np.asarray(q, dtype=float)
+        Zt = np.zeros((m, ny, nx))
+        for k in range(m):
+            mg.vcycle(0, cols[k], Zt[k])
+        self.Zt = Zt.reshape(m, ny * nx)
+        self.Sigma = self.A @ self.Zt.T
+        self.dc = np.zeros(m)
+        scale = np.maximum(np.abs(self.q), 1e-3 * np.maximum(np.abs(np.asarray(targets, float)), 1e-3))
+        self.c = (max(r_norm, 1e-300) / math.sqrt(m)) / scale
+        self.degenerate = not (np.all(np.isfinite(self.Sigma)) and np.all(np.diag(self.Sigma) != 0.0)
+                               and np.linalg.cond(self.Sigma) < 1e12)
+        self.Sinv = None if self.degenerate else np.linalg.inv(self.Sigma)
+
+    def precondition(self, v, z, n):
+        """z[:n] holds M^-1 v[:n]: complete the block-LU preconditioner in place."""
+        y = self.Sinv @ (self.A @ z[:n] - v[n:] / self.c)
+        z[:n] -= y @ self.Zt
+        z[n:] = y
+
+    def apply(self, z, out, n):
+        """out[:n] holds J z[:n]: add the border columns and write the load rows."""
+        out[:n] += z[n:] @ self.S
+        out[n:] = self.c * (self.A @ z[:n])
+
+
+def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None):
     """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
-    :class:`_NewtonOperator`).  Preconditioner: one multigrid V-cycle of J_EIN.
+    :class:`_NewtonOperator`), bordered by the floating offsets when ``border`` (a
+    :class:`_Border`; its ``dc`` receives their step).  Preconditioner: one multigrid V-cycle
+    of J_EIN (completed by the border's block-LU step).
     The Krylov basis and the preconditioned vectors live in two preallocated stacks, and each
     new vector is orthogonalised by classical Gram-Schmidt done twice (CGS2: two pairs of
     matrix-vector products over the stack instead of a Python loop of dot products and
     updates that allocate).  Returns (iterations, final relative residual estimate |g_k| / |b|)."""
     ny, nx = b.shape
     n = ny * nx
+    m = 0 if border is None else border.m
     x[...] = 0.0
-    bn = float(np.linalg.norm(b))
+    V = np.empty((maxit + 1, n + m))
+    Z = np.empty((maxit, n + m))
+    V[0, :n] = b.ravel()
+    if m:
+        border.dc[:] = 0.0
+        V[0, n:] = border.c * border.q
+    bn = float(np.linalg.norm(V[0]))
     if bn == 0.0:
         return 0, 0.0
-    V = np.empty((maxit + 1, ny, nx))
-    Z = np.empty((maxit, ny, nx))
-    Vf = V.reshape(maxit + 1, n)
-    np.multiply(b, 1.0 / bn, out=V[0])
+    V[0] *= 1.0 / bn
     H = np.zeros((maxit + 1, maxit))
     g = np.zeros(maxit + 1)
     g[0] = bn
@@ -1180,11 +1236,16 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit):
     sn = np.zeros(maxit)
     k_used = 0
     for k in range(maxit):
-        Z[k] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
-        mg.vcycle(0, V[k], Z[k])
-        apply_J(Z[k], V[k + 1])
-        w = Vf[k + 1]
-        Vk = Vf[: k + 1]
+        zk = Z[k, :n].reshape(ny, nx)
+        zk[...] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
+        mg.vcycle(0, V[k, :n].reshape(ny, nx), zk)
+        if m:
+            border.precondition(V[k], Z[k], n)
+        apply_J(zk, V[k + 1, :n].reshape(ny, nx))
+        if m:
+            border.apply(Z[k], V[k + 1], n)
+        w = V[k + 1]
+        Vk = V[: k + 1]
         h = Vk @ w
         w -= h @ Vk
         h2 = Vk @ w
@@ -1213,7 +1274,10 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit):
     if k_used == 0:
         return 0, 1.0
     y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
-    x += (y @ Z[:k_used].reshape(k_used, n)).reshape(ny, nx)
+    sol = y @ Z[:k_used]
+    x += sol[:n].reshape(ny, nx)
+    if m:
+        border.dc[:] = sol[n:]
     return k_used, abs(g[k_used]) / bn
 
 
@@ -1727,11 +1791,33 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             A_n[~np.isfinite(A_n)] = 0.0
             op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, drho / rho), par)
 
-            def lin_solve(bvec, xvec):
+            def lin_solve(bvec, xvec, border=None):
                 nonlocal gm_ratio, nit_linear
-                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit)
+                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border)
                 nit_linear += k
                 gm_ratio = ratio
+        # floating offsets: the residual's sensitivity to each region's offset (rows of the
+        # free nodes), by a one-sided difference of the residual
+        cols = []
+        if regions and not outer:
+            for k in range(len(regions)):
+                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
+                delta = 1e-4 * max(hk, 1e-9)
+                hpert = h + delta * masks[k]
+                gk = rho * hpert
+                Axp = np.empty_like(Axf)
+                Ayp = np.empty_like(Ayf)
+                k_faces(rho, hpert, eta, Axp, Ayp)
+                k_residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
+                sk = (Fpert - F) / delta
+                sk[fixed] = 0.0
+                cols.append(sk)
+        border = None
+        if cols and not rigid:
+            # elastic: the offsets are solved with the pressure, in one bordered GMRES
+            rows_a = [area * masks[k] for k in range(len(regions))]
+            q = targets - loads - np.array([float(np.sum(ra * dpA)) for ra in rows_a])
+            border = _Border(mg, cols, rows_a, q, float(np.linalg.norm(rhs)), targets)
         if line_lcp:  # (b = 1: rigid)
             # The sweep solved part of this Newton system: the linear tolerance stays relative to
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
@@ -1742,7 +1828,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 forcing = min(0.1, max(mg_rtol, 0.1 * tol / max(pchange, 1e-300)))
             lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
         else:
-            lin_solve(rhs, e)
+            lin_solve(rhs, e, None if border is None or border.degenerate else border)
         if ein_auto and not rigid:
             # a stagnating preconditioner (GMRES ending above a relative residual _EIN_STALL) is
             # swapped for the other lumping weight unless that one did worse when last tried:
@@ -1761,36 +1847,37 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         dp = e + dpA
         if line_lcp:
             dp += dP
-        # ----- floating offsets: bordered system by Schur complement
+        # ----- floating offsets: elastic, from the bordered GMRES (above); rigid, by the Schur
+        # complement with one multigrid solve per region
         if regions and not outer:
             nreg = len(regions)
-            Z = []
-            for k in range(nreg):
-                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
-                delta = 1e-4 * max(hk, 1e-9)
-                hpert = h + delta * masks[k]
-                gk = rho * hpert
-                Axp = np.empty_like(Axf)
-                Ayp = np.empty_like(Ayf)
-                k_faces(rho, hpert, eta, Axp, Ayp)
-                k_residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
-                sk = (Fpert - F) / delta
-                sk[fixed] = 0.0
-                zk = np.zeros((ny, nx))
-                lin_solve(sk, zk)
-                Z.append(zk)
-            M = np.empty((nreg, nreg))
-            gvec = np.empty(nreg)
-            for k in range(nreg):
-                ak = area * masks[k]
-                for m_ in range(nreg):
-                    M[k, m_] = -float(np.sum(ak * Z[m_]))
-                gvec[k] = targets[k] - loads[k] - float(np.sum(ak * dp))
+            if border is not None:
+                Z = list(border.Zt.reshape(nreg, ny, nx))  # M^-1 s_k: moves dp with a clipped dc
+                M = -border.Sigma
+                if border.degenerate:
+                    dc = np.full(nreg, np.nan)
+                else:
+                    dc = border.dc.copy()
+                    # dp holds the step with the raw dc; the loop below takes the clipped one
+                    dp = dp + (border.dc @ border.Zt).reshape(ny, nx)
+            else:
+                Z = []
+                for k in range(nreg):
+                    zk = np.zeros((ny, nx))
+                    lin_solve(cols[k], zk)
+                    Z.append(zk)
+                M = np.empty((nreg, nreg))
+                gvec = np.empty(nreg)
+                for k in range(nreg):
+                    ak = area * masks[k]
+                    for m_ in range(nreg):
+                        M[k, m_] = -float(np.sum(ak * Z[m_]))
+                    gvec[k] = targets[k] - loads[k] - float(np.sum(ak * dp))
+                try:
+                    dc = np.linalg.solve(M, gvec)
+                except np.linalg.LinAlgError:
+                    dc = np.full(nreg, np.nan)
             M_last = M
-            try:
-                dc = np.linalg.solve(M, gvec)
-            except np.linalg.LinAlgError:
-                dc = np.full(nreg, np.nan)
             for k in range(nreg):
                 hk = _region_min_film(masks[k], interior, h_raw)
                 if not math.isfinite(dc[k]):

@@ -17,7 +17,7 @@ when elastic, multigrid V-cycles when rigid), the ring loads, the minimum film, 
 time of the linear solves split into the Newton system and the rings' share (measured by
 wrapping the solver's private linear solvers).  Elastic: one bordered GMRES per Newton
 iteration solves the pressure with the ring offsets; the rings' share is the set-up of its
-border (one V-cycle per ring).  Rigid: the rings' share is the Schur complement's multigrid
+border (one fine x-line sweep per ring).  Rigid: the rings' share is the Schur complement's multigrid
 solves, one per ring after each Newton system (the split relies on that call order and prints
 '-' otherwise).
 

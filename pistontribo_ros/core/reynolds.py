@@ -97,7 +97,7 @@ with banded LU (partial pivoting) per line - the exact solver of the strong axia
 the piston grid (dx << dy).  Floating offsets enter a bordered Newton system: with rigid
 surfaces by its Schur complement (one extra multigrid solve per region); elastic, as extra
 unknowns of the one GMRES solve (``_Border``: block-LU preconditioner with the V-cycle, one
-more V-cycle per region to set it up) - a Schur complement there costs one GMRES solve per
+fine x-line sweep per region to set it up) - a Schur complement there costs one GMRES solve per
 region (a 450x45 ring-pack side solve spent 2/3 of its linear-solve time on them).  A solve
 that has not converged after
 40 Newton iterations, with a load error above ``residual_tol`` in one of the last 8, switches
@@ -1048,6 +1048,11 @@ class _Multigrid:
             (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
 
+    def smooth_fine(self, rhs, e):
+        """e = one zebra x-line Gauss-Seidel sweep of the fine level, from e = 0."""
+        e[...] = 0.0
+        self._smooth(self.levels[0], rhs, e, (0, 1))
+
     def fine_changed(self, factored=False):
         """The fine B0, Bm, Bp were rewritten: the fine kernels read the bands again, unless
         ``factored`` (they hold the operator of the last setup again)."""
@@ -1168,9 +1173,13 @@ class _Border:
     a_k = area * mask_k: the linearised region load).  Solved by one GMRES on the bordered
     system instead of one GMRES per region plus one for the pressure (the Schur complement of
     the rigid path), with the block-LU preconditioner that takes M = one V-cycle of J_EIN for
-    J: ``z = M^-1 r, y = Sigma^-1 (a . z - q), z -= Zt y`` with ``Zt_k = M^-1 s_k`` and
+    J: ``z = M^-1 r, y = Sigma^-1 (a . z - q), z -= Zt y`` with ``Zt_k ~ J_EIN^-1 s_k`` and
     ``Sigma = a . Zt`` (m x m), which satisfies the load rows exactly, so the bordered system
-    converges as the pressure system alone.  The load rows are scaled by ``c_k`` so that their
+    converges as the pressure system alone.  ``Zt_k`` is one zebra x-line Gauss-Seidel sweep of
+    the fine level from zero, not a V-cycle: a ring's offset column is a band along the whole
+    circumference whose response the x-line solves carry (7 ring-pack side solves replayed at
+    1800x180: 83 Newton / 113 GMRES iterations in 27-32 s, against 88 / 118 in 40 s with a
+    V-cycle, which costs ~7x the sweep there).  The load rows are scaled by ``c_k`` so that their
     right-hand side weighs as much as the pressure rows' in the GMRES norm.  ``degenerate``:
     Sigma is singular (a region without pressure: its columns vanish); the caller then solves
     without the border."""
@@ -1184,7 +1193,7 @@ class _Border:
         self.q = np.asarray(q, dtype=float)
         Zt = np.zeros((m, ny, nx))
         for k in range(m):
-            mg.vcycle(0, cols[k], Zt[k])
+            mg.smooth_fine(cols[k], Zt[k])
         self.Zt = Zt.reshape(m, ny * nx)
         self.Sigma = self.A @ self.Zt.T
         self.dc = np.zeros(m)

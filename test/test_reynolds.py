@@ -198,6 +198,54 @@ def test_floating_region_rigid_consistent_with_fixed_offset():
     assert again.load_N == pytest.approx(target, rel=1e-4)
 
 
+def test_elastic_floating_regions_consistent_with_fixed_offsets():
+    # two pads (ring-like faces in a thick film) float on an elastic, piezoviscous film: the
+    # bordered GMRES solves both offsets with the pressure; the film at those offsets, solved
+    # with no floating region, carries each pad's target (deflection ~1.2 um, film ~0.9 um)
+    nx, ny, L, W = 160, 9, 4e-3, 8e-3
+    x, y = np.linspace(0.0, L, nx), np.linspace(0.0, W, ny)
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    h = np.full((nx, ny), 20e-6)
+    masks = []
+    for c in (0.3 * L, 0.7 * L):
+        m = np.repeat((np.abs(x - c) < 0.12 * L)[:, None], ny, axis=1)
+        h[m] = np.repeat((2e-6 + (x - c) ** 2 / (2 * 0.05))[:, None], ny, axis=1)[m]
+        masks.append(m)
+    lub = Lubricant(0.01, 850.0, 0.6, piezoviscous=True, compressible=True)
+    el = ElasticInfluence(nx, ny, dx, dy, 2e10)
+    targets = (15.0, 25.0)
+    res = solve_reynolds(h, dx, dy, -2.0, lub, elastic=el, tol=1e-8, max_iter=200,
+                         floating=[FloatingRegion(m, t, 0.0) for m, t in zip(masks, targets)])
+    assert res.success, res.message
+    np.testing.assert_allclose(res.region_loads_N, targets, rtol=1e-8)
+    assert float(res.deflection_m.max()) > res.min_film_m  # the elastic coupling is not small
+    again = solve_reynolds(h + sum(o * m for o, m in zip(res.offsets_m, masks)), dx, dy, -2.0, lub,
+                           elastic=el, tol=1e-9, max_iter=200)
+    assert again.success, again.message
+    area = np.outer(np.r_[0.5, np.ones(nx - 2), 0.5] * dx, np.r_[0.5, np.ones(ny - 2), 0.5] * dy)
+    np.testing.assert_allclose([float(np.sum(again.p_Pa * area * m)) for m in masks], targets, rtol=1e-6)
+
+
+def test_border_without_pressure_response_is_degenerate():
+    # a region whose offset column vanishes on the free rows (all its nodes cavitated) has no
+    # Schur complement: the solver then solves without the border and steps that offset by
+    # the hydrodynamic scaling rule
+    from pistontribo_ros.core import reynolds as R
+    ny, nx = 5, 12
+    mg = R._Multigrid(ny, nx, 1)
+    L0 = mg.fine
+    L0.B0[:, :, 1] = 4.0
+    L0.B0[:, 1:, 0] = -1.0
+    L0.B0[:, :-1, 2] = -1.0
+    L0.mask[...] = 1.0
+    mg.setup()
+    rows = [np.ones((ny, nx)), np.ones((ny, nx))]
+    dead = R._Border(mg, [np.ones((ny, nx)), np.zeros((ny, nx))], rows, [1.0, 1.0], 1.0, [1.0, 1.0])
+    assert dead.degenerate
+    one = R._Border(mg, [np.ones((ny, nx))], rows[:1], [1.0], 1.0, [1.0])
+    assert not one.degenerate and one.Sigma[0, 0] > 0.0
+
+
 # ----------------------------------------------------------------------------- API behaviour
 
 def small_case():

@@ -126,7 +126,6 @@ from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
-_STALE_COARSE_FRAC = 0.005  # elastic: coarse levels kept while at most this share of nodes changes state
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
@@ -1779,24 +1778,13 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
         # smooths and computes residuals with the masked operator).  A linear problem
         # (constant coefficients) keeps its factorisation when the active set is unchanged.
-        # (Rigid: keeping the coarse levels when only ~1 % of the nodes changed state was tried: the
+        # (Keeping the coarse levels when only ~1 % of the nodes changed state was tried: the
         # stale coarse operator took 8 V-cycles instead of 2-3 at 1800x180; again with the line
         # sweep, where the later steps change 1.8-2.6 % of the nodes: 12 V-cycles instead of 7.)
         k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
         same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
         if not (linear and same):
-            # Elastic: the coarse levels of the last iteration are kept while at most
-            # _STALE_COARSE_FRAC of the nodes changed state (the fine level is always factored
-            # afresh; a stale coarse operator only weakens the GMRES preconditioner): the
-            # Galerkin products and coarse factorisations are ~3/4 of a banded set-up, and a
-            # Reynolds boundary that creeps one node per line and iteration changes ~0.1 % of
-            # the nodes.  bench-like elastic 1800x180 solve 10.9 -> 9.8 s (the same 7 Newton /
-            # 87 GMRES iterations); 7 ring-pack side solves replayed at 1800x180 28.9 -> 26 s.
-            # Rigid (a multigrid solve to 1e-4, no GMRES) keeps rebuilding: a stale coarse
-            # operator took 8 V-cycles instead of 2-3 there.
-            keep = (not rigid and fixed_prev is not None
-                    and np.count_nonzero(fixed != fixed_prev) <= _STALE_COARSE_FRAC * fixed.size)
-            mg.setup(coarse=not keep, ydiag=True)  # _assemble couples the y-neighbours by their centre entries only
+            mg.setup(ydiag=True)  # _assemble couples the y-neighbours by their centre entries only
         else:
             mg.fine_changed(factored=True)
         fixed_prev = fixed

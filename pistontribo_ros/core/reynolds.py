@@ -1561,6 +1561,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     offsets = np.array([float(reg.offset_init_m) for reg in regions])
     targets = np.array([float(reg.target_load_N) for reg in regions])
     area = _trap_weights(nx, ny, dx, dy)
+    region_area = [area * m for m in masks]  # trapezoidal weights of each floating region (its load rows)
     interior = np.zeros((ny, nx), dtype=bool)
     interior[1:-1, 1:-1] = True
     if ambient_mask is not None:
@@ -1695,7 +1696,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         p_max = float(rows[:, 1].max())
         pscale = max(p_max - pcav, 1.0)
         res_norm = float(rows[:, 0].max()) / pscale
-        loads = np.array([float(np.sum(p * area * m)) for m in masks])
+        loads = np.array([float(np.sum(p * ra)) for ra in region_area])
         load_err = float(np.max(np.abs(loads - targets) / np.maximum(np.abs(targets), 1e-3))) if regions else 0.0
         history.append((res_norm, pchange, load_err, nit_linear))
         if it > 0 and res_norm <= rtol_res and pchange <= tol and load_err <= rtol_res and hmin_raw > 0:
@@ -1824,9 +1825,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         border = None
         if cols and not rigid:
             # elastic: the offsets are solved with the pressure, in one bordered GMRES
-            rows_a = [area * masks[k] for k in range(len(regions))]
-            q = targets - loads - np.array([float(np.sum(ra * dpA)) for ra in rows_a])
-            border = _Border(mg, cols, rows_a, q, float(np.linalg.norm(rhs)), targets)
+            q = targets - loads - np.array([float(np.sum(ra * dpA)) for ra in region_area])
+            border = _Border(mg, cols, region_area, q, float(np.linalg.norm(rhs)), targets)
         if line_lcp:  # (b = 1: rigid)
             # The sweep solved part of this Newton system: the linear tolerance stays relative to
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
@@ -1878,7 +1878,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 M = np.empty((nreg, nreg))
                 gvec = np.empty(nreg)
                 for k in range(nreg):
-                    ak = area * masks[k]
+                    ak = region_area[k]
                     for m_ in range(nreg):
                         M[k, m_] = -float(np.sum(ak * Z[m_]))
                     gvec[k] = targets[k] - loads[k] - float(np.sum(ak * dp))

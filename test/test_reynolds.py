@@ -827,3 +827,148 @@ def test_newton_operator_is_the_jacobian_of_the_elastic_piezoviscous_residual(se
     op.A3h[...] = 0.0
     op(v, Jv)
     assert np.abs(Jv - fd).max() > 1e-2 * np.abs(fd).max()
+
+
+def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho):
+    """EIN fine level + Newton operator of a random film with the boundary and a block fixed."""
+    from pistontribo_ros.core import reynolds as R
+    b = r + 2
+    dx, dy = el.dx_m, el.dy_m
+    # conductances of a ~1 um film of 0.01 Pa s: the far-field deflection term weighs as much
+    # as the Poiseuille one (as in the skirt films where the coarse space pays)
+    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1)) * 1e-16
+    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx)) * 1e-16
+    drho = rng.uniform(0.0, 1e-7, (ny, nx))
+    h = rng.uniform(1e-6, 2e-6, (ny, nx))
+    mg = R._Multigrid(ny, nx, b)
+    L0 = mg.fine
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, np.zeros((ny, nx)))
+    fixed = np.zeros((ny, nx), dtype=bool)
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    fixed[2:4, 70:] = True  # a cavitated zone
+    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+    mg.setup(ydiag=True)
+    p = 1e6 * np.outer(np.sin(np.linspace(0.0, np.pi, ny)), np.sin(np.linspace(0.0, np.pi, nx)))
+    A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-16  # node conductances of the same film
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=False)
+    return mg, op, fixed
+
+
+def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
+    # The coarse system of the two-level GMRES preconditioner, against R J P built column by
+    # column (P: bilinear hats on the free nodes, R = P^T).  Its EIN part comes from probing
+    # coloured hats: exact everywhere.  Its far-field part R dF/dh (K - K_near) P comes from a
+    # table of the kernel between two hats: exact (to rounding) for hats whose support lies on
+    # free interior nodes at constant density, approximate at the edges and the fixed zone.
+    from pistontribo_ros.core import reynolds as R
+    from pistontribo_ros.core.elastic import deflection_direct
+    rng = np.random.default_rng(5)
+    nx, ny, dx, dy, Ep = 97, 7, 2e-5, 4e-4, 1e11
+    r, u, dtinv = 2, -3.0, 1e3
+    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    K = el.near_field(r)
+    rho = np.full((ny, nx), 850.0)
+    for elastic in ("none", "far"):
+        mg, op, fixed = _coarse_case(np.random.default_rng(5), nx, ny, el, K, r, u, dtinv, rho)
+        if elastic == "none":  # no deflection: the coarse system is R J_EIN P alone
+            op.elastic = ElasticInfluence.zero(nx, ny, dx, dy)
+            op.K = np.zeros_like(K)  # (the fine level keeps its EIN band: probing must reproduce it)
+        cf = R._CoarseElastic(mg, op, factor=False)
+        nyc, nxc = cf.nyc, cf.nxc
+        assert (nyc, nxc) == (7, 13)  # every line; x-hats 8 fine nodes apart (b + 4)
+        free = op.mask.ravel() > 0
+        P = np.kron(cf.Py, cf.Px) * free[:, None]
+        zero = np.zeros((ny, nx))
+        out = np.empty((ny, nx))
+        JP = np.empty((nx * ny, nyc * nxc))
+        JP_ein = np.empty((nx * ny, nyc * nxc))
+        for c in range(nyc * nxc):
+            v = P[:, c].reshape(ny, nx)
+            mg.residual(mg.fine, zero, v, out)
+            col = -out
+            JP_ein[:, c] = col.ravel()
+            if elastic == "far":
+                w = deflection_direct(v.T, dx, dy, Ep).T
+                near = np.zeros((ny, nx))
+                R._line_conv(v, op.K, r, near)
+                dh = np.zeros((ny, nx))
+                R._apply_dh(w - near, rho, u, dx, dtinv, op.mask, dh)
+                col = col + dh
+            JP[:, c] = col.ravel()
+        ref = P.T @ JP
+        dead = ~(P.T @ np.ones(nx * ny) > 0)
+        ref[dead, :] = 0.0
+        ref[:, dead] = 0.0
+        ref[dead, dead] = 1.0
+        live = np.ix_(~dead, ~dead)
+        if elastic == "none":
+            np.testing.assert_allclose(cf.Jc, ref, rtol=0, atol=1e-12 * np.abs(ref[live]).max())
+            continue
+        # hats on free interior nodes (rows: also the upwind stencil inside the grid)
+        ja, ia = np.divmod(np.arange(nyc * nxc), nxc)
+        xc = np.argmax(cf.Px, axis=0)  # the coarse nodes' fine x index
+        inner = np.array([1 <= i <= nxc - 3 and 1 <= j <= nyc - 2
+                          and not fixed[j, xc[i - 1]:xc[i + 1] + 1].any() for j, i in zip(ja, ia)])
+        assert inner.sum() >= 30
+        sub = np.ix_(inner, inner)
+        far = P.T @ (JP - JP_ein)
+        # the far field is a third of this coarse operator (on the hats with free nodes)
+        assert np.linalg.norm(far[live]) >= 0.25 * np.linalg.norm(ref[live])
+        # exact on the interior hats (measured 7.5e-15 of the far part's largest entry)
+        np.testing.assert_allclose(cf.Jc[sub], ref[sub], rtol=0, atol=1e-12 * np.abs(far[sub]).max())
+        # edge hats and the fixed zone: the table ignores clipped hats, the first-order upwind
+        # end stencil and the free fraction's shape (measured 26 % of the far part here, on a
+        # grid where most hats touch an edge; 12 % at 450x45)
+        assert np.linalg.norm((cf.Jc - ref)[live]) <= 0.35 * np.linalg.norm(far[live])
+
+
+def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
+    # _fgmres with the coarse elastic correction in its preconditioner (one more Newton-operator
+    # product per iteration) must return the same step as with the V-cycle alone, to the
+    # tolerance, in fewer iterations where the far field matters (26 -> 22 here, where it is a
+    # third of the coarse operator; 18 -> 11 GMRES iterations over the conformal solve below)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(8)
+    nx, ny, dx, dy, Ep = 97, 7, 2e-5, 4e-4, 1e11
+    r, u, dtinv = 2, -3.0, 0.0
+    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    mg, op, fixed = _coarse_case(rng, nx, ny, el, el.near_field(r), r, u, dtinv, np.full((ny, nx), 850.0))
+    rhs = rng.standard_normal((ny, nx)) * (~fixed)
+    x0, x1 = np.empty((ny, nx)), np.empty((ny, nx))
+    n0, ratio0 = R._fgmres(mg, rhs, x0, op, 1e-9, 80)
+    n1, ratio1 = R._fgmres(mg, rhs, x1, op, 1e-9, 80, None, R._CoarseElastic(mg, op))
+    assert ratio0 <= 1e-9 and ratio1 <= 1e-9
+    Jx = np.empty((ny, nx))
+    op(x1, Jx)
+    assert np.linalg.norm(Jx - rhs) <= 1e-8 * np.linalg.norm(rhs)
+    np.testing.assert_allclose(x1, x0, rtol=0, atol=1e-6 * np.abs(x0).max())
+    assert n1 < n0
+
+
+def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations():
+    # the soft conformal skirt-like film of the adaptive-EIN test, warm-started next step:
+    # forced on, off and adaptive, the solution is the same (each converged to tol 1e-5); with
+    # the coarse space the GMRES solves take fewer iterations (measured 11 against 18; the
+    # adaptive switch after the first slow solve, 15)
+    nx, ny = 113, 23
+    lx, rp, c, rx, u = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    h = 0.8e-6 + c * (1 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / (2 * rx)
+    lub = Lubricant(9.9e-3, 792.8, 0.6)
+    el = ElasticInfluence(nx, ny, dx, dy, 8.08e10)
+    base = solve_reynolds(h, dx, dy, u, lub, elastic=el, max_iter=200)
+    assert base.success, base.message
+    h2 = h + 20e-9 * np.cos(y / rp)[None, :]
+    runs = {ce: solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=ce)
+            for ce in (False, True, None)}
+    assert all(rr.success for rr in runs.values())
+    off = runs[False]
+    for rr in (runs[True], runs[None]):
+        assert np.max(np.abs(rr.p_Pa - off.p_Pa)) <= 5e-5 * float(off.p_Pa.max())
+        assert rr.load_N == pytest.approx(off.load_N, rel=1e-5)
+    assert runs[True].nit_linear <= 0.75 * off.nit_linear
+    assert runs[None].nit_linear < off.nit_linear
+    with pytest.raises(SolverInputError, match="coarse_elastic"):
+        solve_reynolds(h2, dx, dy, u, lub, elastic=el, coarse_elastic="yes")

@@ -6,7 +6,7 @@ Public API
 ``solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
 dt_s=None, elastic=None, p_init_Pa=None, floating=(), tol=1e-5, max_iter=100, ein_radius=2,
 ambient_Pa=0.0, cavitation_Pa=None, mg_cycles=None, ein_far=None, residual_tol=None,
-ambient_mask=None, callback=None)
+ambient_mask=None, callback=None, coarse_elastic=None)
 -> ReynoldsResult``
 
 * ``h_rigid_m`` (nx, ny) rigid film (m) on a node grid: x = axial (index i, spacing ``dx_m``),
@@ -33,6 +33,10 @@ ambient_mask=None, callback=None)
 * ``callback``: optional ``callback(nit, residual, pressure_change) -> bool``, called after
   each Newton iteration's residual evaluation; a true return stops the solve at once with
   ``success=False, interrupted=True`` (how a node stops a long solve on shutdown).
+* ``coarse_elastic``: the two-level GMRES preconditioner of elastic solves (a dense coarse
+  system of the far-field deflection, see ``_CoarseElastic``): ``None`` (default) switches it on
+  for the rest of a solve after a GMRES solve of 6 iterations or more; ``True`` / ``False``
+  force it on / off.  Rigid solves ignore it.
 
 Returns one frozen :class:`ReynoldsResult` (fields: success, interrupted, message, nit, p_Pa, h_m,
 deflection_m, rho, eta, offsets_m, load_N, region_loads_N, residual, pressure_change,
@@ -90,6 +94,13 @@ stagnation: 9 Newton iterations instead of 4).  After 20 Newton iterations the a
 keeps the lumped weight for the rest of the solve (a cold, steady start at 900x90 cycled at a
 pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
 the lumped weight).  GMRES stops at a relative residual of 3e-2 or after 20 iterations.
+After a GMRES solve of 6 iterations or more the preconditioner becomes two-level for the rest
+of the solve (``_CoarseElastic``): a dense coarse system of at most 3000 hats (every x-line
+up to 100 lines, every second one beyond, 3000 / lines nodes along each) carries the far-field deflection that the x-band of EIN
+misses - pressure shapes smooth along x over a few lines, whose deflection reaches the own and
+the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
+GMRES solve that again took 6 iterations (bench-like 1800x180 conformal film: 87 -> 24 GMRES
+iterations, 10.5 -> 4.9 s).
 The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
@@ -114,6 +125,7 @@ from __future__ import annotations
 import math
 import threading
 import types
+import weakref
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -126,6 +138,7 @@ from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
+_GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reynolds)
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
@@ -1215,7 +1228,214 @@ class _Border:
         out[n:] = self.c * (self.A @ z[:n])
 
 
-def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None):
+# ============================================================================ coarse elastic space
+# Unknowns of the dense coarse system: at most _COARSE_NC_PER n^(1/3) for n fine nodes, so
+# that its LU (~1.5e-11 nc^3 s here: 0.39 s at 2970) costs about two GMRES iterations
+# (~0.5 us per fine node), and at most _COARSE_NC_MAX
+_COARSE_NC_MAX = 3000
+_COARSE_NC_PER = 42.0
+_COARSE_LINES = 100  # coarse y-intervals at most (every line, or every second one, ...)
+_COARSE_AFTER = 6  # a GMRES solve of this many iterations switches the coarse correction on
+_COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
+
+
+def _coarse_nodes(n, s):
+    """Indices of coarse nodes spread evenly about ``s`` fine nodes apart, both ends included."""
+    m = max(2, int(round((n - 1) / s)) + 1)
+    return np.unique(np.round(np.linspace(0.0, n - 1, m)).astype(np.int64))
+
+
+def _hat_matrix(n, nodes):
+    """(n, len(nodes)) linear interpolation from the coarse nodes to the fine ones."""
+    P = np.zeros((n, len(nodes)))
+    for k in range(len(nodes)):
+        if k > 0:
+            a, c = nodes[k - 1], nodes[k]
+            P[a:c + 1, k] = (np.arange(a, c + 1) - a) / (c - a)
+        if k < len(nodes) - 1:
+            c, e = nodes[k], nodes[k + 1]
+            P[c:e + 1, k] = (e - np.arange(c, e + 1)) / (e - c)
+    return P
+
+
+def _coupling_reach(nodes, n, w):
+    """Largest coarse index distance |a - k| at which the restriction of hat a meets the image
+    of hat k under an operator of fine reach ``w`` (the probing colours of _CoarseElastic)."""
+    lo = np.concatenate(([0], nodes[:-2] + 1, [nodes[-2] + 1]))
+    hi = np.concatenate(([nodes[1] - 1], nodes[2:] - 1, [n - 1]))
+    meet = (lo[:, None] <= hi[None, :] + w) & (lo[None, :] - w <= hi[:, None])
+    a, k = np.nonzero(meet)
+    return int(np.max(np.abs(a - k)))
+
+
+def _hat1d(s):
+    return np.maximum(0.0, 1.0 - np.abs(np.arange(-s, s + 1)) / s)
+
+
+def _upwind_dx(G, u, dx):
+    """The upwind d/dx of _couette_weights (second order, interior form) along axis 1."""
+    D = np.zeros_like(G)
+    if u >= 0.0:
+        D[:, 2:] = (1.5 * G[:, 2:] - 2.0 * G[:, 1:-1] + 0.5 * G[:, :-2]) / dx
+    else:
+        D[:, :-2] = (-1.5 * G[:, :-2] + 2.0 * G[:, 1:-1] - 0.5 * G[:, 2:]) / dx
+    return D
+
+
+def _far_tables(elastic, sx, sy, u, dx, K, r):
+    """(T1, T0, N1, N0): T1, T0 on the fine offset grid (2 ny - 1, 2 nx - 1), the restriction
+    by a hat of the upwind d/dx (T1) and of the value (T0) of the deflection under a hat of
+    pressure (half widths sx, sy), kept per ElasticInfluence; N1, N0 the same of the EIN near
+    field K along the line alone (small arrays centred on offset 0), which the caller takes
+    out: the near field is in the EIN band."""
+    from scipy.signal import fftconvolve
+
+    key = (int(sx), int(sy), u >= 0.0)
+    tabs = _COARSE_TABLES.setdefault(elastic, {})
+    hat = np.outer(_hat1d(sy), _hat1d(sx))
+    if key not in tabs:
+        G = fftconvolve(elastic.kernel.T, hat, mode="same")
+        tabs[key] = (fftconvolve(_upwind_dx(G, u, dx), hat, mode="same"), fftconvolve(G, hat, mode="same"))
+    T1, T0 = tabs[key]
+    hy, hx = 2 * sy, 2 * sx + r + 2
+    near = np.zeros((2 * hy + 1, 2 * hx + 1))
+    near[hy, hx - r:hx + r + 1] = K
+    Gn = fftconvolve(near, hat, mode="same")
+    return T1, T0, fftconvolve(_upwind_dx(Gn, u, dx), hat, mode="same"), fftconvolve(Gn, hat, mode="same")
+
+
+@njit(cache=True, parallel=True)
+def _coarse_far(T, cy, cx, yc, xc, wa, phi, out):
+    """out[a, b] += wa[a] T[cy + yc[ja] - yc[jb], cx + xc[ia] - xc[ib]] phi[b], a = ja nxc + ia."""
+    nyc = yc.shape[0]
+    nxc = xc.shape[0]
+    for ja in prange(nyc):
+        for ia in range(nxc):
+            a = ja * nxc + ia
+            wv = wa[a]
+            for jb in range(nyc):
+                ty = cy + yc[ja] - yc[jb]
+                for ib in range(nxc):
+                    bb = jb * nxc + ib
+                    out[a, bb] += wv * T[ty, cx + xc[ia] - xc[ib]] * phi[bb]
+
+
+class _CoarseElastic:
+    """Two-level correction of the elastic GMRES preconditioner: the far-field deflection on a
+    coarse space of bilinear hats that keeps every x-line up to 100 lines (every second one up
+    to 200, ...) and nc_max / lines nodes along x (nc_max = 42 n^(1/3) for n fine nodes, at
+    most 3000: 32 at 1800x180, 20 at 900x90, 25 at 450x45).
+
+    Why: with the EIN V-cycle alone, GMRES takes 9-13 iterations per Newton system of the
+    bench's conformal skirt film (450x45, 900x90).  The slow eigenvectors of the preconditioned
+    operator (225x23, dense: eigenvalues 0.55 .. 5.8, 34 of them farther than 0.5 from 1) are
+    smooth along x and span 3 lines in y: pressure shapes whose deflection, on the own line and
+    the neighbour lines alike, the radius-2 x-band of EIN misses.  A Galerkin coarse space of
+    16-30 hats per line and every line cut the iterations to 2 per Newton system (measured with
+    the exact coarse operator R J P; coarser in y, 4-6).  At 1800x180 (bench-like solve, 7
+    Newton iterations) 87 GMRES iterations became 24 with 33 hats on every second line, 25 with
+    44 per line (4000 hats: a dearer LU), 45 with 13, 53 with 11 on every line.
+
+    Coarse operator ``Jc = R J_EIN P + R D K_far P`` (R = P^T, hats masked to the free nodes): the
+    EIN band by probing (15 or 25 multigrid residuals of coloured hats), the far field from a
+    table of the kernel restricted between two hats - exact for hats away from the edges and
+    the cavitated zone, each row and column scaled by its hat's free fraction and row density
+    (12 % from the exact matrix in Frobenius norm at 450x45; the same iteration counts).  The
+    conductance term of the Newton operator is left out (it did not change the counts).
+    Preconditioner (multiplicative): ``z1 = P Jc^-1 R v, z = z1 + V(v - J z1)`` - one more
+    Newton-operator product per GMRES iteration.  Used with the near-field-only EIN (ein_far =
+    0) alone: with the far field lumped on the EIN diagonal, GMRES stagnated (solve_reynolds)."""
+
+    def __init__(self, mg, op, factor=True):
+        from scipy.linalg import lu_factor
+
+        L0 = mg.fine
+        ny, nx = L0.mask.shape
+        b = mg.b
+        self.mg, self.op = mg, op
+        sy = -(-(ny - 1) // _COARSE_LINES)  # every line up to _COARSE_LINES + 1 lines
+        yc = _coarse_nodes(ny, sy)
+        nc_max = min(_COARSE_NC_MAX, int(_COARSE_NC_PER * (nx * ny) ** (1.0 / 3.0)))
+        nxc = max(3, min(nx, nc_max // len(yc)))
+        sx = max(b + 4, int(round((nx - 1) / (nxc - 1))))
+        xc = _coarse_nodes(nx, sx)
+        nyc, nxc = len(yc), len(xc)
+        nc = nyc * nxc
+        self.Py, self.Px = _hat_matrix(ny, yc), _hat_matrix(nx, xc)
+        self.free = L0.mask
+        self.nyc, self.nxc = nyc, nxc
+        ones = np.ones((ny, nx))
+        Rw = self.restrict(ones, masked=False)
+        Rf = self.restrict(ones)
+        Rr = self.restrict(op.rho)
+        # EIN band by probing: hats of one colour have disjoint couplings
+        rx = _coupling_reach(xc, nx, b)
+        ry = _coupling_reach(yc, ny, 1)
+        ncx, ncy = 2 * rx + 1, 2 * ry + 1
+        Jc = np.zeros((nc, nc))
+        ia = np.tile(np.arange(nxc), nyc)
+        ja = np.repeat(np.arange(nyc), nxc)
+        rows = np.arange(nc)
+        v = np.empty((ny, nx))
+        out = np.empty((ny, nx))
+        zero = np.zeros((ny, nx))
+        for cy in range(ncy):
+            for cx in range(ncx):
+                Y = ((ja % ncy == cy) & (ia % ncx == cx)).astype(float)
+                self.prolong(Y, v)
+                mg.residual(L0, zero, v, out)  # out = -J_EIN v
+                Rv = -self.restrict(out).ravel()
+                ib = ia - rx + (cx - (ia - rx)) % ncx
+                jb = ja - ry + (cy - (ja - ry)) % ncy
+                ok = (ib >= 0) & (ib < nxc) & (jb >= 0) & (jb < nyc)
+                Jc[rows[ok], (jb * nxc + ib)[ok]] = Rv[ok]
+        # far field
+        T1, T0, N1, N0 = _far_tables(op.elastic, sx, sy, op.u, op.dx, op.K, op.r)
+        T = op.u * T1 + op.dtinv * T0 if op.dtinv else op.u * T1
+        hy, hx = (N1.shape[0] - 1) // 2, (N1.shape[1] - 1) // 2
+        T[ny - 1 - hy:ny + hy, nx - 1 - hx:nx + hx] -= op.u * N1 + op.dtinv * N0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            wa = np.where(Rw > 0, Rr / Rw, 0.0).ravel()
+            phi = np.where(Rw > 0, Rf / Rw, 0.0).ravel()
+        _coarse_far(T, ny - 1, nx - 1, yc, xc, wa, phi, Jc)  # (adds to the band)
+        dead = Rf.ravel() <= 0.0  # hats with no free node
+        Jc[dead, :] = 0.0
+        Jc[:, dead] = 0.0
+        Jc[dead, dead] = 1.0
+        if factor:
+            self.lu = lu_factor(Jc, check_finite=False)
+        else:  # (tests)
+            self.Jc = Jc
+        self.t = np.empty((ny, nx))
+        self.e = np.empty((ny, nx))
+
+    def refresh(self, op):
+        """Keep the factorised coarse operator for the Newton operator ``op`` of a later iterate
+        (the hats follow the new free set)."""
+        self.op = op
+        self.free = self.mg.fine.mask
+
+    def restrict(self, v, masked=True):
+        return self.Py.T @ (v * self.free if masked else v) @ self.Px
+
+    def prolong(self, Y, out):
+        np.matmul(self.Py @ Y.reshape(self.nyc, self.nxc), self.Px.T, out=out)
+        out *= self.free
+
+    def precondition(self, v, z):
+        """z = P Jc^-1 R v + V(v - J P Jc^-1 R v) (one V-cycle of J_EIN)."""
+        from scipy.linalg import lu_solve
+
+        y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
+        self.prolong(y, z)
+        self.op(z, self.t)
+        np.subtract(v, self.t, out=self.t)
+        self.e[...] = 0.0
+        self.mg.vcycle(0, self.t, self.e)
+        z += self.e
+
+
+def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None):
     """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
     :class:`_NewtonOperator`), bordered by the floating offsets when ``border`` (a
     :class:`_Border`; its ``dc`` receives their step).  Preconditioner: one multigrid V-cycle
@@ -1246,8 +1466,11 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None):
     k_used = 0
     for k in range(maxit):
         zk = Z[k, :n].reshape(ny, nx)
-        zk[...] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
-        mg.vcycle(0, V[k, :n].reshape(ny, nx), zk)
+        if coarse is None:
+            zk[...] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
+            mg.vcycle(0, V[k, :n].reshape(ny, nx), zk)
+        else:
+            coarse.precondition(V[k, :n].reshape(ny, nx), zk)
         if m:
             border.precondition(V[k], Z[k], n)
         apply_J(zk, V[k + 1, :n].reshape(ny, nx))
@@ -1473,7 +1696,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
                    mg_cycles=None, ein_far=None, residual_tol=None, ambient_mask=None,
-                   callback=None) -> ReynoldsResult:
+                   callback=None, coarse_elastic=None) -> ReynoldsResult:
     """Solve the Reynolds equation with cavitation; see the module docstring for the API."""
     h_r = _field("h_rigid_m", h_rigid_m)
     nx, ny = h_r.shape
@@ -1512,6 +1735,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         raise SolverInputError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
     if isinstance(ein_radius, bool) or not isinstance(ein_radius, (int, np.integer)) or ein_radius < 0:
         raise SolverInputError(f"ein_radius: must be an integer >= 0, got {ein_radius!r}")
+    if coarse_elastic is not None and not isinstance(coarse_elastic, (bool, np.bool_)):
+        raise SolverInputError(f"coarse_elastic: must be None (adaptive), True or False, got {coarse_elastic!r}")
     if callback is not None and not callable(callback):
         raise SolverInputError(f"callback: must be callable or None, got {type(callback).__name__}")
     amb = _finite_scalar("ambient_Pa", ambient_Pa)
@@ -1607,6 +1832,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     # weight of node i in its own upwind Couette stencil (the diagonal of d/dx)
     wself = np.empty(nx)
     _couette_self_weights(nx, u, dx, wself)
+    # two-level (coarse elastic) GMRES preconditioner: None = adaptive (switched on for the rest
+    # of the solve after a GMRES solve of _COARSE_AFTER iterations), True / False forces it
+    coarse_mode = None if coarse_elastic is None else bool(coarse_elastic)
+    coarse_on = bool(coarse_mode)
+    coarse, coarse_stale = None, False
     ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:
@@ -1616,7 +1846,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     # linearly, so tighter steps cost more GMRES than they save Newton iterations (warm bench
     # solves: 900x90 75 -> 47 GMRES iterations at 1e-3 -> 3e-2, 1800x180 108 -> 89, the same
     # Newton count)
-    gm_rtol, gm_maxit = 3e-2, 20
+    gm_rtol, gm_maxit = _GM_RTOL, 20
     h_floor = 1e-12
     history = []
     pchange = math.inf
@@ -1800,12 +2030,27 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 A_n = rho * h ** 3 / (12.0 * eta)
             A_n[~np.isfinite(A_n)] = 0.0
             op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, drho / rho), par)
+            if not coarse_on or ein_far != 0.0:
+                # (with the far field lumped on the EIN diagonal the V-cycle's corrections are
+                # too small next to the coarse one: GMRES stagnated at 0.97 in 20 iterations on
+                # a cold 450x45 skirt solve, where it converges with either alone)
+                coarse = None
+            elif coarse is None or coarse_stale:
+                coarse = _CoarseElastic(mg, op)
+                coarse_stale = False
+            else:
+                coarse.refresh(op)  # the factorised coarse operator of an earlier iterate
 
             def lin_solve(bvec, xvec, border=None):
-                nonlocal gm_ratio, nit_linear
-                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border)
+                nonlocal gm_ratio, nit_linear, coarse_on, coarse_stale
+                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border, coarse)
                 nit_linear += k
                 gm_ratio = ratio
+                if k >= _COARSE_AFTER:
+                    if coarse is not None:
+                        coarse_stale = True
+                    elif coarse_mode is None and ein_far == 0.0:
+                        coarse_on = True
         # floating offsets: the residual's sensitivity to each region's offset (rows of the
         # free nodes), by a one-sided difference of the residual
         cols = []

@@ -362,12 +362,10 @@ def test_ambient_mask_splits_the_domain_exactly():
         solve_reynolds(np.repeat(h[:, None], ny, axis=1), dx, dy, U / 2, ISO, ambient_mask=vent[:, :3])
 
 
-def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_contact():
-    """Soft conformal (skirt-like) contact, warm-started next-step solve: the adaptive EIN
-    preconditioner (near field only; the lumped far field only after a GMRES stagnation) must
-    give the same solution as the fixed lumping weight 0.5, in fewer Newton iterations (the
-    lumped diagonal misrepresents the global far-field coupling; measured 4 vs 6 here, 3 vs 8
-    at 225x23)."""
+@pytest.fixture(scope="module")
+def conformal_skirt():
+    """Soft conformal skirt-like film (113x23, Al/Al, barrel profile, pushed to 0.8 um) solved
+    steady, and the next step's film (+-20 nm of eccentricity): (h2, dx, dy, u, lub, el, base)."""
     nx, ny = 113, 23
     lx, rp, c, rx, u = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
     x = np.linspace(0.0, lx, nx)
@@ -378,7 +376,16 @@ def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_cont
     el = ElasticInfluence(nx, ny, dx, dy, 8.08e10)
     base = solve_reynolds(h, dx, dy, u, lub, elastic=el, max_iter=200)
     assert base.success, base.message
-    h2 = h + 20e-9 * np.cos(y / rp)[None, :]
+    return h + 20e-9 * np.cos(y / rp)[None, :], dx, dy, u, lub, el, base
+
+
+def test_adaptive_ein_far_field_same_solution_fewer_iterations_in_conformal_contact(conformal_skirt):
+    """Soft conformal (skirt-like) contact, warm-started next-step solve: the adaptive EIN
+    preconditioner (near field only; the lumped far field only after a GMRES stagnation) must
+    give the same solution as the fixed lumping weight 0.5, in fewer Newton iterations (the
+    lumped diagonal misrepresents the global far-field coupling; measured 4 vs 6 here, 3 vs 8
+    at 225x23)."""
+    h2, dx, dy, u, lub, el, base = conformal_skirt
     auto = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa)
     lumped = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, ein_far=0.5)
     assert auto.success and lumped.success
@@ -945,22 +952,12 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     assert n1 < n0
 
 
-def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations():
+def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conformal_skirt):
     # the soft conformal skirt-like film of the adaptive-EIN test, warm-started next step:
     # forced on, off and adaptive, the solution is the same (each converged to tol 1e-5); with
     # the coarse space the GMRES solves take fewer iterations (measured 11 against 18; the
     # adaptive switch after the first slow solve, 15)
-    nx, ny = 113, 23
-    lx, rp, c, rx, u = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
-    x = np.linspace(0.0, lx, nx)
-    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
-    dx, dy = x[1] - x[0], y[1] - y[0]
-    h = 0.8e-6 + c * (1 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / (2 * rx)
-    lub = Lubricant(9.9e-3, 792.8, 0.6)
-    el = ElasticInfluence(nx, ny, dx, dy, 8.08e10)
-    base = solve_reynolds(h, dx, dy, u, lub, elastic=el, max_iter=200)
-    assert base.success, base.message
-    h2 = h + 20e-9 * np.cos(y / rp)[None, :]
+    h2, dx, dy, u, lub, el, base = conformal_skirt
     runs = {ce: solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=ce)
             for ce in (False, True, None)}
     assert all(rr.success for rr in runs.values())

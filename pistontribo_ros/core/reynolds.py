@@ -1236,6 +1236,10 @@ _COARSE_NC_MAX = 3000
 _COARSE_NC_PER = 42.0
 _COARSE_LINES = 100  # coarse y-intervals at most (every line, or every second one, ...)
 _COARSE_AFTER = 6  # a GMRES solve of this many iterations switches the coarse correction on
+# ... and, preconditioned with it, has its coarse LU rebuilt (at 3 or 4 a bench-like 1800x180
+# solve took the same 33 GMRES iterations and 0.4-1.4 s longer: the later Newton systems take
+# more iterations because they are harder, not because the LU is stale)
+_COARSE_REBUILD = 6
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
@@ -2046,11 +2050,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border, coarse)
                 nit_linear += k
                 gm_ratio = ratio
-                if k >= _COARSE_AFTER:
-                    if coarse is not None:
-                        coarse_stale = True
-                    elif coarse_mode is None and ein_far == 0.0:
-                        coarse_on = True
+                if coarse is not None:
+                    coarse_stale = k >= _COARSE_REBUILD
+                elif k >= _COARSE_AFTER and coarse_mode is None and ein_far == 0.0:
+                    coarse_on = True
         # floating offsets: the residual's sensitivity to each region's offset (rows of the
         # free nodes), by a one-sided difference of the residual
         cols = []

@@ -95,12 +95,12 @@ keeps the lumped weight for the rest of the solve (a cold, steady start at 900x9
 pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
 the lumped weight).  GMRES stops at a relative residual of 3e-2 or after 20 iterations.
 After a GMRES solve of 6 iterations or more the preconditioner becomes two-level for the rest
-of the solve (``_CoarseElastic``): a dense coarse system of at most 3000 hats (every x-line
-up to 100 lines, every second one beyond, 3000 / lines nodes along each) carries the far-field deflection that the x-band of EIN
+of the solve (``_CoarseElastic``): a dense coarse system of ~42 n^(1/3) hats (every x-line up
+to 100 lines, every second one beyond) carries the far-field deflection that the x-band of EIN
 misses - pressure shapes smooth along x over a few lines, whose deflection reaches the own and
 the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
-GMRES solve that again took 6 iterations (bench-like 1800x180 conformal film: 87 -> 24 GMRES
-iterations, 10.5 -> 4.9 s).
+GMRES solve that again took 6 iterations (``bench/solver.py`` elastic 1800x180: 73 -> 37 GMRES
+iterations, 8.5 -> 6.8 s).
 The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
@@ -131,6 +131,7 @@ from typing import Sequence
 
 import numpy as np
 from numba import njit, prange
+from scipy.linalg import lu_factor, lu_solve
 
 from .elastic import ElasticInfluence
 from .errors import SolverInputError
@@ -1344,15 +1345,14 @@ class _CoarseElastic:
     EIN band by probing (15 or 25 multigrid residuals of coloured hats), the far field from a
     table of the kernel restricted between two hats - exact for hats away from the edges and
     the cavitated zone, each row and column scaled by its hat's free fraction and row density
-    (12 % from the exact matrix in Frobenius norm at 450x45; the same iteration counts).  The
+    (off the exact matrix by 12 % of its far part in Frobenius norm at 450x45; the same
+    iteration counts as with the exact one).  The
     conductance term of the Newton operator is left out (it did not change the counts).
     Preconditioner (multiplicative): ``z1 = P Jc^-1 R v, z = z1 + V(v - J z1)`` - one more
     Newton-operator product per GMRES iteration.  Used with the near-field-only EIN (ein_far =
     0) alone: with the far field lumped on the EIN diagonal, GMRES stagnated (solve_reynolds)."""
 
     def __init__(self, mg, op, factor=True):
-        from scipy.linalg import lu_factor
-
         L0 = mg.fine
         ny, nx = L0.mask.shape
         b = mg.b
@@ -1428,8 +1428,6 @@ class _CoarseElastic:
 
     def precondition(self, v, z):
         """z = P Jc^-1 R v + V(v - J P Jc^-1 R v) (one V-cycle of J_EIN)."""
-        from scipy.linalg import lu_solve
-
         y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
         self.prolong(y, z)
         self.op(z, self.t)

@@ -869,7 +869,6 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
     # free interior nodes at constant density, approximate at the edges and the fixed zone.
     from pistontribo_ros.core import reynolds as R
     from pistontribo_ros.core.elastic import deflection_direct
-    rng = np.random.default_rng(5)
     nx, ny, dx, dy, Ep = 97, 7, 2e-5, 4e-4, 1e11
     r, u, dtinv = 2, -3.0, 1e3
     el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)

@@ -1366,7 +1366,7 @@ class _CoarseElastic:
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
         self.Py, self.Px = _hat_matrix(ny, yc), _hat_matrix(nx, xc)
-        self.free = L0.mask
+        self.free = L0.mask  # rewritten in place by _apply_mask: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
         ones = np.ones((ny, nx))
         Rw = self.restrict(ones, masked=False)
@@ -1415,9 +1415,8 @@ class _CoarseElastic:
 
     def refresh(self, op):
         """Keep the factorised coarse operator for the Newton operator ``op`` of a later iterate
-        (the hats follow the new free set)."""
+        (the hats follow the new free set through ``free``)."""
         self.op = op
-        self.free = self.mg.fine.mask
 
     def restrict(self, v, masked=True):
         return self.Py.T @ (v * self.free if masked else v) @ self.Px

@@ -909,6 +909,11 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
         live = np.ix_(~dead, ~dead)
         if elastic == "none":
             np.testing.assert_allclose(cf.Jc, ref, rtol=0, atol=1e-12 * np.abs(ref[live]).max())
+            # the hats follow the fine mask (rewritten in place); the fraction that moved since the
+            # build decides a rebuild of the coarse LU
+            assert cf.moved() == 0.0
+            mg.fine.mask[3, 10:20] = 0.0  # ten free nodes cavitate
+            assert cf.moved() == pytest.approx(10 / (nx * ny))
             continue
         # hats on free interior nodes (rows: also the upwind stencil inside the grid)
         ja, ia = np.divmod(np.arange(nyc * nxc), nxc)

@@ -99,8 +99,9 @@ of the solve (``_CoarseElastic``): a dense coarse system of ~42 n^(1/3) hats (ev
 to 100 lines, every second one beyond) carries the far-field deflection that the x-band of EIN
 misses - pressure shapes smooth along x over a few lines, whose deflection reaches the own and
 the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
-GMRES solve that again took 6 iterations (``bench/solver.py`` elastic 1800x180: 73 -> 37 GMRES
-iterations, 8.5 -> 6.8 s).
+GMRES solve that again took 6 iterations once the free set has moved by more than 1 % of the
+nodes since the build (``bench/solver.py`` elastic 1800x180: 73 -> 37 GMRES iterations,
+8.5 -> 6.8 s; a 2821-hat LU costs 0.55 s there).
 The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
@@ -1241,6 +1242,11 @@ _COARSE_AFTER = 6  # a GMRES solve of this many iterations switches the coarse c
 # solve took the same 33 GMRES iterations and 0.4-1.4 s longer: the later Newton systems take
 # more iterations because they are harder, not because the LU is stale)
 _COARSE_REBUILD = 6
+# ... if the free set has also moved by more than this fraction of the nodes since the LU was
+# built: a warm bench-like 1800x180 solve moves 0.04 % (0.55 s per 2821-hat LU, and rebuilding
+# did not change a single GMRES count), a cold 450x45 solve 6-10 % between its rebuilds (539
+# GMRES iterations with them, 660 without)
+_COARSE_MOVED = 0.01
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
@@ -1406,12 +1412,17 @@ class _CoarseElastic:
         Jc[dead, :] = 0.0
         Jc[:, dead] = 0.0
         Jc[dead, dead] = 1.0
+        self.free0 = L0.mask.copy()  # the free set the coarse operator was built on
         if factor:
             self.lu = lu_factor(Jc, check_finite=False)
         else:  # (tests)
             self.Jc = Jc
         self.t = np.empty((ny, nx))
         self.e = np.empty((ny, nx))
+
+    def moved(self):
+        """Fraction of the nodes whose free state changed since the coarse operator was built."""
+        return float(np.count_nonzero(self.free != self.free0)) / self.free.size
 
     def refresh(self, op):
         """Keep the factorised coarse operator for the Newton operator ``op`` of a later iterate
@@ -2048,7 +2059,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 nit_linear += k
                 gm_ratio = ratio
                 if coarse is not None:
-                    coarse_stale = k >= _COARSE_REBUILD
+                    coarse_stale = k >= _COARSE_REBUILD and coarse.moved() > _COARSE_MOVED
                 elif k >= _COARSE_AFTER and coarse_mode is None and ein_far == 0.0:
                     coarse_on = True
         # floating offsets: the residual's sensitivity to each region's offset (rows of the

@@ -139,6 +139,39 @@ def test_reynolds_boundary_tail_of_a_conformal_film_takes_few_newton_steps():
     assert 0.2 < res.cavitated_fraction < 0.8  # a real free boundary in the domain
 
 
+
+@pytest.mark.parametrize("d", [20e-9, -20e-9])
+def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_moves(monkeypatch, d):
+    """The skirt-like film above, warm-started "next step" (eccentricity moved by d): the second
+    Newton set-up moves a few nodes (< _MG_KEEP of them) and keeps the coarse levels; the
+    solution and the V-cycle count are those of full set-ups every iteration."""
+    from pistontribo_ros.core import reynolds as R
+    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    base = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9)
+    h2 = h + d * np.cos(y / rp)[None, :]
+    built = []  # the coarse flag of each multigrid set-up
+    setup = R._Multigrid.setup
+
+    def spy(self, coarse=True, ydiag=False):
+        built.append(coarse)
+        return setup(self, coarse, ydiag)
+
+    monkeypatch.setattr(R._Multigrid, "setup", spy)
+    kept = solve_reynolds(h2, dx, dy, -0.95, ISO, p_init_Pa=base.p_Pa, tol=1e-7)
+    assert built[0] and False in built[1:]
+    built.clear()
+    monkeypatch.setattr(R, "_MG_KEEP", -1.0)  # full set-ups only
+    full = solve_reynolds(h2, dx, dy, -0.95, ISO, p_init_Pa=base.p_Pa, tol=1e-7)
+    assert False not in built
+    assert kept.success and full.success
+    assert kept.nit == full.nit and kept.nit_linear <= full.nit_linear
+    np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
+
+
 # ----------------------------------------------------------------------------- EHL
 
 @pytest.fixture(scope="module")

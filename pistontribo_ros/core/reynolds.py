@@ -145,6 +145,7 @@ _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnati
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
 _OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
+_MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
 
@@ -1868,6 +1869,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     omega = 1.0
     prev_merit = math.inf
     fixed_prev = None
+    fixed_setup = None  # the active set of the last full multigrid set-up
     S = np.zeros((ny, nx))
     spec_buf = np.zeros((ny, nx), dtype=bool)
     nit = 0
@@ -2021,15 +2023,24 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
         # smooths and computes residuals with the masked operator).  A linear problem
         # (constant coefficients) keeps its factorisation when the active set is unchanged.
-        # (Keeping the coarse levels when only ~1 % of the nodes changed state was tried: the
-        # stale coarse operator took 8 V-cycles instead of 2-3 at 1800x180; again with the line
-        # sweep, where the later steps change 1.8-2.6 % of the nodes: 12 V-cycles instead of 7.)
+        # Rigid: the coarse levels of the last full set-up are kept while the active set has
+        # moved by at most _MG_KEEP of the nodes since then (the fine level, which defines the
+        # solution, is always refactored): the warm bench solves move 0.03-0.05 % in their second
+        # Newton iteration and 0-0.001 % in the third, with the same V-cycle counts either way
+        # (bench/ab.py rigid 1800x180: 212 -> 196 ms).  (At ~1 % the stale coarse operator took 8
+        # V-cycles instead of 2-3 at 1800x180; again with the line sweep, where the later steps
+        # change 1.8-2.6 % of the nodes: 12 instead of 7.)  Elastic solves rebuild them: their
+        # operator changes with the pressure too, and kept coarse levels cost the ring-pack
+        # solve of the paper mesh's first lead-in state 3 more GMRES iterations and 4 s more.
         k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-        same = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
-        if not (linear and same):
-            mg.setup(ydiag=True)  # _assemble couples the y-neighbours by their centre entries only
-        else:
+        if linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev):
             mg.fine_changed(factored=True)
+        else:
+            keep = (rigid and fixed_setup is not None
+                    and np.count_nonzero(fixed != fixed_setup) <= _MG_KEEP * fixed.size)
+            mg.setup(coarse=not keep, ydiag=True)  # (_assemble couples the y-neighbours by their centre entries only)
+            if not keep:
+                fixed_setup = fixed
         fixed_prev = fixed
         if rigid:
             def lin_solve(bvec, xvec, ref=None, rtol=mg_rtol):

@@ -8,7 +8,10 @@ offset driving each other.  The only root is near 43 um (a sweep of fixed-offset
 69.4 N at 42 um, 67.4 N at 44 um).  After ``_OFFSET_OUTER_AFTER`` iterations the solver
 holds the offsets while the pressure converges and moves them by a Broyden iteration on
 the loads; these tests check that it lands on that root, and that without the fallback the
-same solve still fails (so the test can fail)."""
+same solve still fails (so the test can fail).  The cycle is one of the pointwise active-set
+rule: the projected sweep of the Poiseuille lines that predicts the free set of banded
+Jacobians (reynolds._BAND_SWEEP) breaks it, and the same solve converges on the same root
+in 17 Newton iterations without the fallback; the tests of the fallback switch it off."""
 import math
 
 import numpy as np
@@ -50,13 +53,18 @@ def captured(monkeypatch):
     return calls
 
 
-def test_first_default_run_solve_converges_on_the_ring_load_root(captured):
+@pytest.mark.parametrize("sweep", [False, True])
+def test_first_default_run_solve_converges_on_the_ring_load_root(captured, monkeypatch, sweep):
+    monkeypatch.setattr(reynolds, "_BAND_SWEEP", sweep)
     cfg = Config()
     rec = _step0(cfg)
     assert rec["converged"] == 1.0
     (h, dx, dy, u, lub), kw, res = captured[-1]
     assert res.success, res.message
-    assert res.nit > reynolds._OFFSET_OUTER_AFTER  # the fallback was needed
+    if sweep:  # the free-set prediction breaks the cycle: no fallback
+        assert res.nit < reynolds._OFFSET_OUTER_AFTER
+    else:
+        assert res.nit > reynolds._OFFSET_OUTER_AFTER  # the fallback was needed
     assert res.nit <= cfg.solver.max_iterations
     oil, comp = kw["floating"]
     for load, reg in zip(res.region_loads_N, (oil, comp)):
@@ -76,6 +84,7 @@ def test_first_default_run_solve_converges_on_the_ring_load_root(captured):
 
 
 def test_without_the_fallback_the_same_solve_hits_the_cap(monkeypatch):
+    monkeypatch.setattr(reynolds, "_BAND_SWEEP", False)
     monkeypatch.setattr(reynolds, "_OFFSET_OUTER_AFTER", 10 ** 6)
     rec = _step0(Config())
     assert rec["converged"] == 0.0

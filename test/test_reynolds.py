@@ -140,6 +140,35 @@ def test_reynolds_boundary_tail_of_a_conformal_film_takes_few_newton_steps():
 
 
 
+
+@pytest.mark.parametrize("elastic", [False, True])
+def test_banded_jacobian_free_set_predicted_by_the_poiseuille_line_sweep(monkeypatch, elastic):
+    """The conformal film above with a compressible lubricant (banded line Jacobian: no
+    projected sweep of its own), rigid and elastic, from a cold start to 1e-9: the projected
+    sweep of the Poiseuille lines frees the nodes the creeping Reynolds boundary would reach
+    one per line and iteration (measured 7 against 44 Newton iterations rigid, 9 against 47
+    elastic), and the solution is the same as with the pointwise active-set rule alone."""
+    from pistontribo_ros.core import reynolds as R
+    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    lub = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=False, compressible=True)
+    el = ElasticInfluence(nx, ny, dx, dy, 8.08e10, workers=1) if elastic else None
+    runs = {}
+    for sweep in (True, False):
+        monkeypatch.setattr(R, "_BAND_SWEEP", sweep)
+        runs[sweep] = solve_reynolds(h, dx, dy, -0.95, lub, elastic=el, tol=1e-9, residual_tol=1e-9,
+                                     max_iter=300)
+    on, off = runs[True], runs[False]
+    assert on.success and off.success, (on.message, off.message)
+    assert 0.15 < on.cavitated_fraction < 0.8  # a real free boundary
+    assert on.nit <= 12 and off.nit >= 3 * on.nit
+    np.testing.assert_allclose(on.p_Pa, off.p_Pa, rtol=0, atol=1e-7 * float(off.p_Pa.max()))
+    assert on.cavitated_fraction == off.cavitated_fraction
+
+
 @pytest.mark.parametrize("d", [20e-9, -20e-9])
 def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_moves(monkeypatch, d):
     """The skirt-like film above, warm-started "next step" (eccentricity moved by d): the second

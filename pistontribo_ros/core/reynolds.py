@@ -69,7 +69,10 @@ nearly parallel, diverging skirt film has a pressure tail hundreds of nodes long
 1800x180 bench solve freed 2,400-3,300 nodes per iteration for 5 iterations and needed 169 to
 converge to 1e-10; with the sweep 9) - while the grid anisotropy (dx << dy) makes each
 x-line nearly independent.  The sweep's change is part of the Newton step; the multigrid
-then corrects the y-smooth error on the new active set.
+then corrects the y-smooth error on the new active set.  With a banded line Jacobian (elastic
+or compressible) the same sweep, on the Poiseuille lines alone, only predicts the free set:
+the cavitated nodes it pressurises are freed for the Newton step (a cold 225x23 skirt solve to
+1e-9: 44 -> 7 Newton iterations compressible, 47 -> 9 elastic).
 
 Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998, seed eq.
 23-24).  The Jacobian holds the frozen Poiseuille operator, the derivative of the Couette and
@@ -143,6 +146,7 @@ _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles
 _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reynolds)
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
+_BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
 _OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
 _MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
@@ -1827,6 +1831,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
     dP = np.zeros((ny, nx)) if line_lcp else None
+    band_sweep = not line_lcp and _BAND_SWEEP  # banded: the sweep predicts the free set (below)
+    dPb = np.zeros((ny, nx)) if band_sweep else None
+    pois_t = (np.zeros((ny, nx, 3)), np.zeros((ny, nx, 3)), np.zeros((ny, nx, 3)), np.zeros((ny, nx))) \
+        if band_sweep else None
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
     Axf = np.zeros((ny, nx - 1))
@@ -2013,6 +2021,27 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             k_source(p, g, gp, u, dx, dtinv, S)
             k_front_extend(p, pcav, F, S, Axf, dx, spec_buf)
             release = spec_buf & interior
+            fixed &= ~release
+            dpA[release] = 0.0
+        if band_sweep:
+            # Banded line Jacobian (elastic or compressible): the pointwise rule moves a
+            # creeping Reynolds boundary about a node per line and iteration for the whole solve
+            # (a paper-mesh ring-pack state freed 70-250 nodes per iteration for 8 iterations
+            # after the extension above had stopped).  The projected line sweep above, run on
+            # the Poiseuille operator alone (tridiagonal lines, an M-matrix) with the full
+            # residual F, predicts each line's boundary: the cavitated nodes it pressurises are
+            # freed (dpA = 0), and the Newton step on the full Jacobian sets their pressure.
+            # Nodes are only freed, never fixed, and a solution of the complementarity problem
+            # is a fixed point of the sweep (F = 0 where p > p_cav, F >= 0 where p = p_cav: z =
+            # p - p_cav solves each line's problem, whose solution is unique for an M-matrix), so
+            # a converged state is left alone.  (The band's own tridiagonal part, with the
+            # Couette and elastic entries, is no M-matrix: a cold 225x23 skirt solve to 1e-9
+            # then cycled to the iteration cap.)
+            dPb.fill(0.0)
+            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, 1, *pois_t, True)
+            for color in (0, 1):
+                k_lcp_lines(*pois_t[:3], F, p, pcav, interior, u < 0.0, color, dPb)
+            release = fixed & interior & (dPb > pcav - p)
             fixed &= ~release
             dpA[release] = 0.0
         if np.any(dpA):

@@ -123,22 +123,30 @@ def test_linear_cavitating_line_is_solved_by_one_projected_line_sweep(u):
     np.testing.assert_allclose(res.p_Pa, mirrored, rtol=0, atol=1e-9 * float(ref.p_Pa.max()))
 
 
+_SKIRT_RP = 0.0475  # radius of the skirt-like film (m)
+
+
+def _skirt_film(nx=225, ny=23):
+    """Skirt-like conformal film (barrel R_x = 1000 m over 33 mm, 57.5 um clearance around a
+    47.5 mm radius, 0.5 um minimum film): (h, dx, dy, y)."""
+    lx, c = 0.033, 57.5e-6
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * _SKIRT_RP, 0.5 * math.pi * _SKIRT_RP, ny)
+    h = 0.5e-6 + c * (1.0 - np.cos(y / _SKIRT_RP))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
+    return h, x[1] - x[0], y[1] - y[0], y
+
+
 def test_reynolds_boundary_tail_of_a_conformal_film_takes_few_newton_steps():
     """Skirt-like conformal film (barrel R_x = 1000 m over 33 mm, 57.5 um clearance around a
     47.5 mm radius, 0.5 um minimum film, u = -0.95 m/s): the pressure decays over a long, nearly
     parallel diverging tail to a Reynolds boundary hundreds of nodes from the minimum film.
     The projected line sweep moves each line's boundary in one sweep: 5 Newton iterations from
     a cold start to 1e-9 (the pointwise active-set rule alone took 20)."""
-    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
-    x = np.linspace(0.0, lx, nx)
-    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
-    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
-    res = solve_reynolds(h, x[1] - x[0], y[1] - y[0], -0.95, ISO, tol=1e-9, residual_tol=1e-9)
+    h, dx, dy, _ = _skirt_film()
+    res = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
     assert res.success, res.message
     assert res.nit <= 8
     assert 0.2 < res.cavitated_fraction < 0.8  # a real free boundary in the domain
-
-
 
 
 @pytest.mark.parametrize("elastic", [False, True])
@@ -149,13 +157,9 @@ def test_banded_jacobian_free_set_predicted_by_the_poiseuille_line_sweep(monkeyp
     one per line and iteration (measured 7 against 44 Newton iterations rigid, 9 against 47
     elastic), and the solution is the same as with the pointwise active-set rule alone."""
     from pistontribo_ros.core import reynolds as R
-    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
-    x = np.linspace(0.0, lx, nx)
-    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
-    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
-    dx, dy = x[1] - x[0], y[1] - y[0]
+    h, dx, dy, _ = _skirt_film()
     lub = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=False, compressible=True)
-    el = ElasticInfluence(nx, ny, dx, dy, 8.08e10, workers=1) if elastic else None
+    el = ElasticInfluence(*h.shape, dx, dy, 8.08e10, workers=1) if elastic else None
     runs = {}
     for sweep in (True, False):
         monkeypatch.setattr(R, "_BAND_SWEEP", sweep)
@@ -175,13 +179,9 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     Newton set-up moves a few nodes (< _MG_KEEP of them) and keeps the coarse levels; the
     solution and the V-cycle count are those of full set-ups every iteration."""
     from pistontribo_ros.core import reynolds as R
-    nx, ny, lx, rp, c = 225, 23, 0.033, 0.0475, 57.5e-6
-    x = np.linspace(0.0, lx, nx)
-    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
-    h = 0.5e-6 + c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / 2000.0
-    dx, dy = x[1] - x[0], y[1] - y[0]
+    h, dx, dy, y = _skirt_film()
     base = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9)
-    h2 = h + d * np.cos(y / rp)[None, :]
+    h2 = h + d * np.cos(y / _SKIRT_RP)[None, :]
     built = []  # the coarse flag of each multigrid set-up
     setup = R._Multigrid.setup
 

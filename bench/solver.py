@@ -6,7 +6,9 @@ profile R_x = 1000 m centred on the skirt, eccentricity towards the liner, mean 
 velocity -0.95 m/s (piston sliding down at 1.9 m/s after TDC).  The eccentric offset is
 solved once per mesh (floating region over the whole film) for the maximum-combustion side
 load of 6 kN; then the timed solves are "next time step" problems: the film is perturbed
-by +-20 nm of eccentricity and solved from the previous pressure (warm start).
+by +-20 nm of eccentricity and solved from the previous pressure (warm start), taking the
+previous solve's two-level preconditioner hint (``ReynoldsResult.next_coarse_elastic``) as the
+co-simulation's side solver does (core/contact.py).
 
 Cases: rigid iso-viscous; elastic (E' of Al/Al, 80.8 GPa) piezo-viscous + compressible
 (Roelands Z = 0.6, Dowson-Higginson).  The elastic case keeps the film position of the rigid 6 kN solution (its
@@ -180,11 +182,15 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
             print(f"  elastic set-up failed: {first.message}")
         p_prev = first.p_Pa
     sgn = [1.0]
+    last = [None]
 
     def step():
         sgn[0] = -sgn[0]
         h = hbase + sgn[0] * 20e-9 * np.cos(y / RP)[None, :]
-        return solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=tol, residual_tol=residual_tol)
+        hint = None if last[0] is None else last[0].next_coarse_elastic
+        last[0] = solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=tol, residual_tol=residual_tol,
+                                 coarse_elastic=hint)
+        return last[0]
 
     step()  # JIT / caches warm
     wall, cpu, res = timed(step, repeats)

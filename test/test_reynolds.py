@@ -1016,6 +1016,22 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     assert np.linalg.norm(Jx - rhs) <= 1e-8 * np.linalg.norm(rhs)
     np.testing.assert_allclose(x1, x0, rtol=0, atol=1e-6 * np.abs(x0).max())
     assert n1 < n0
+    # switched on after 3 iterations of the V-cycle alone (flexible GMRES: the preconditioner may
+    # change between iterations): the same step, built once, in fewer iterations than without
+    made = []
+
+    def make():
+        made.append(R._CoarseElastic(mg, op))
+        return made[-1]
+
+    x2 = np.empty((ny, nx))
+    n2, ratio2 = R._fgmres(mg, rhs, x2, op, 1e-9, 80, None, None, make, 3)
+    assert len(made) == 1 and ratio2 <= 1e-9
+    np.testing.assert_allclose(x2, x0, rtol=0, atol=1e-6 * np.abs(x0).max())
+    assert n1 <= n2 < n0
+    made.clear()
+    R._fgmres(mg, rhs, x2, op, 1e-9, 80, None, None, make, n0 + 1)  # converged before: never built
+    assert not made
 
 
 def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conformal_skirt):
@@ -1033,5 +1049,13 @@ def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conforma
         assert rr.load_N == pytest.approx(off.load_N, rel=1e-5)
     assert runs[True].nit_linear <= 0.75 * off.nit_linear
     assert runs[None].nit_linear < off.nit_linear
+    # the result says whether the two-level preconditioner ran (adaptive: switched on inside the
+    # GMRES solve that reached 6 iterations), and hints it to the next warm-started solve, which
+    # then takes it from its first Newton system (measured 10 GMRES iterations against 22)
+    assert not off.coarse_elastic_used and off.next_coarse_elastic is None
+    assert runs[None].coarse_elastic_used and runs[None].next_coarse_elastic is True
+    hinted = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa,
+                            coarse_elastic=runs[None].next_coarse_elastic)
+    assert hinted.success and hinted.nit_linear < runs[None].nit_linear
     with pytest.raises(SolverInputError, match="coarse_elastic"):
         solve_reynolds(h2, dx, dy, u, lub, elastic=el, coarse_elastic="yes")

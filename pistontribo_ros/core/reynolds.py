@@ -35,12 +35,14 @@ ambient_mask=None, callback=None, coarse_elastic=None)
   ``success=False, interrupted=True`` (how a node stops a long solve on shutdown).
 * ``coarse_elastic``: the two-level GMRES preconditioner of elastic solves (a dense coarse
   system of the far-field deflection, see ``_CoarseElastic``): ``None`` (default) switches it on
-  for the rest of a solve after a GMRES solve of 6 iterations or more; ``True`` / ``False``
-  force it on / off.  Rigid solves ignore it.
+  for the rest of a solve inside the first GMRES solve that reaches 6 iterations; ``True`` /
+  ``False`` force it on / off.  A warm-started series of solves passes the last result's
+  ``next_coarse_elastic`` (as the co-simulation does).  Rigid solves ignore it.
 
 Returns one frozen :class:`ReynoldsResult` (fields: success, interrupted, message, nit, p_Pa, h_m,
 deflection_m, rho, eta, offsets_m, load_N, region_loads_N, residual, pressure_change,
-min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s).  ``shear_stress_liner(result,
+min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s, nit_linear, history, coarse_elastic_used;
+property next_coarse_elastic).  ``shear_stress_liner(result,
 sliding_speed_m_s, dx_m)`` gives the liner shear stress field and ``friction_force_liner``
 its integral.
 
@@ -97,8 +99,8 @@ stagnation: 9 Newton iterations instead of 4).  After 20 Newton iterations the a
 keeps the lumped weight for the rest of the solve (a cold, steady start at 900x90 cycled at a
 pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
 the lumped weight).  GMRES stops at a relative residual of 3e-2 or after 20 iterations.
-After a GMRES solve of 6 iterations or more the preconditioner becomes two-level for the rest
-of the solve (``_CoarseElastic``): a dense coarse system of ~42 n^(1/3) hats (every x-line up
+Once a GMRES solve reaches 6 iterations the preconditioner becomes two-level for the rest
+of the solve, from that GMRES iteration on (``_CoarseElastic``): a dense coarse system of ~42 n^(1/3) hats (every x-line up
 to 100 lines, every second one beyond) carries the far-field deflection that the x-band of EIN
 misses - pressure shapes smooth along x over a few lines, whose deflection reaches the own and
 the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
@@ -1452,11 +1454,15 @@ class _CoarseElastic:
         z += self.e
 
 
-def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None):
+def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coarse=None, coarse_after=None):
     """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
     :class:`_NewtonOperator`), bordered by the floating offsets when ``border`` (a
     :class:`_Border`; its ``dc`` receives their step).  Preconditioner: one multigrid V-cycle
-    of J_EIN (completed by the border's block-LU step).
+    of J_EIN (completed by the border's block-LU step), two-level with ``coarse`` (a
+    :class:`_CoarseElastic`).  ``make_coarse``: a callable returning one, called when the
+    solve without has reached ``coarse_after`` iterations; the remaining iterations use it (the
+    flexible variant keeps each iteration's preconditioned vector, so the preconditioner may
+    change between iterations).
     The Krylov basis and the preconditioned vectors live in two preallocated stacks, and each
     new vector is orthogonalised by classical Gram-Schmidt done twice (CGS2: two pairs of
     matrix-vector products over the stack instead of a Python loop of dot products and
@@ -1483,6 +1489,8 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None):
     k_used = 0
     for k in range(maxit):
         zk = Z[k, :n].reshape(ny, nx)
+        if coarse is None and make_coarse is not None and k == coarse_after:
+            coarse = make_coarse()
         if coarse is None:
             zk[...] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
             mg.vcycle(0, V[k, :n].reshape(ny, nx), zk)
@@ -1575,7 +1583,11 @@ class ReynoldsResult:
     iteration.  ``nit_linear`` counts the inner iterations of all Newton steps (multigrid
     V-cycles when rigid, GMRES iterations when elastic, the floating-region solves included);
     ``history`` holds (residual, pressure change, load error, nit_linear so far) per iteration;
-    ``interrupted`` is True when the ``callback`` stopped the solve.
+    ``interrupted`` is True when the ``callback`` stopped the solve; ``coarse_elastic_used``
+    when a GMRES solve used the two-level preconditioner, and ``next_coarse_elastic`` is the
+    ``coarse_elastic`` argument a warm-started solve of a similar state should take: ``True``
+    (two-level from its first Newton system) where this solve needed it and still took two or
+    more GMRES iterations per Newton iteration with it, else ``None`` (adaptive).
     """
 
     success: bool
@@ -1599,6 +1611,16 @@ class ReynoldsResult:
     nit_linear: int = 0
     history: tuple = field(default=(), repr=False)
     interrupted: bool = False
+    coarse_elastic_used: bool = False
+
+    @property
+    def next_coarse_elastic(self):
+        # (the adaptive mode switches it on only after 6 GMRES iterations without: a warm bench
+        # solve at 1800x180 spent 41 GMRES iterations in 5 Newton iterations that way, 25 with
+        # the two-level preconditioner from the start)
+        if self.coarse_elastic_used and self.nit_linear >= 2 * max(self.nit, 1):
+            return True
+        return None
 
     def __repr__(self):  # compact, arrays summarised
         return (f"ReynoldsResult(success={self.success}, message={self.message!r}, nit={self.nit}, "
@@ -1858,6 +1880,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     coarse_mode = None if coarse_elastic is None else bool(coarse_elastic)
     coarse_on = bool(coarse_mode)
     coarse, coarse_stale = None, False
+    coarse_used = False
     ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:
@@ -2093,15 +2116,22 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             else:
                 coarse.refresh(op)  # the factorised coarse operator of an earlier iterate
 
+            def make_coarse():
+                nonlocal coarse, coarse_on
+                coarse, coarse_on = _CoarseElastic(mg, op), True
+                return coarse
+
             def lin_solve(bvec, xvec, border=None):
-                nonlocal gm_ratio, nit_linear, coarse_on, coarse_stale
-                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border, coarse)
+                nonlocal gm_ratio, nit_linear, coarse_stale, coarse_used
+                had = coarse is not None
+                late = coarse_mode is None and ein_far == 0.0 and not had
+                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border, coarse,
+                                   make_coarse if late else None, _COARSE_AFTER)
                 nit_linear += k
                 gm_ratio = ratio
-                if coarse is not None:
+                coarse_used = coarse_used or coarse is not None
+                if had:
                     coarse_stale = k >= _COARSE_REBUILD and coarse.moved() > _COARSE_MOVED
-                elif k >= _COARSE_AFTER and coarse_mode is None and ein_far == 0.0:
-                    coarse_on = True
         # floating offsets: the residual's sensitivity to each region's offset (rows of the
         # free nodes), by a one-sided difference of the residual
         cols = []
@@ -2234,7 +2264,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
         dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),
-        interrupted=interrupted,
+        interrupted=interrupted, coarse_elastic_used=coarse_used,
     )
 
 

@@ -187,7 +187,8 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
     def step():
         sgn[0] = -sgn[0]
         h = hbase + sgn[0] * 20e-9 * np.cos(y / RP)[None, :]
-        hint = None if last[0] is None else last[0].next_coarse_elastic
+        # (getattr: bench/ab.py runs this script against revisions without the hint too)
+        hint = None if last[0] is None else getattr(last[0], "next_coarse_elastic", None)
         last[0] = solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=tol, residual_tol=residual_tol,
                                  coarse_elastic=hint)
         return last[0]

@@ -100,10 +100,10 @@ keeps the lumped weight for the rest of the solve (a cold, steady start at 900x9
 pressure change ~0.04 for 100 iterations with the near field alone, and converged in 31 with
 the lumped weight).  GMRES stops at a relative residual of 3e-2 or after 20 iterations.
 Once a GMRES solve reaches 6 iterations the preconditioner becomes two-level for the rest
-of the solve, from that GMRES iteration on (``_CoarseElastic``): a dense coarse system of ~42 n^(1/3) hats (every x-line up
-to 100 lines, every second one beyond) carries the far-field deflection that the x-band of EIN
-misses - pressure shapes smooth along x over a few lines, whose deflection reaches the own and
-the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
+of the solve, from that GMRES iteration on (``_CoarseElastic``): a dense coarse system of
+~42 n^(1/3) hats (every x-line up to 100 lines, every second one beyond) carries the
+far-field deflection that the x-band of EIN misses - pressure shapes smooth along x over a
+few lines, whose deflection reaches the own and the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
 GMRES solve that again took 6 iterations once the free set has moved by more than 1 % of the
 nodes since the build (``bench/solver.py`` elastic 1800x180: 73 -> 37 GMRES iterations,
 8.5 -> 6.8 s; a 2821-hat LU costs 0.55 s there).

@@ -74,7 +74,9 @@ x-line nearly independent.  The sweep's change is part of the Newton step; the m
 then corrects the y-smooth error on the new active set.  With a banded line Jacobian (elastic
 or compressible) the same sweep, on the Poiseuille lines alone, only predicts the free set:
 the cavitated nodes it pressurises are freed for the Newton step (a cold 225x23 skirt solve to
-1e-9: 44 -> 7 Newton iterations compressible, 47 -> 9 elastic).
+1e-9: 44 -> 7 Newton iterations compressible, 47 -> 9 elastic); after 5 iterations the
+mirrored sweep (elimination from the downstream end) frees too, for pressure re-forming
+downstream of a cavitated zone (a ring face's far edge).
 
 Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998, seed eq.
 23-24).  The Jacobian holds the frozen Poiseuille operator, the derivative of the Couette and
@@ -151,6 +153,7 @@ _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front p
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
 _OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
+_MIRROR_SWEEP_AFTER = 5  # Newton iterations before the banded free-set predictor also sweeps mirrored
 _MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
@@ -2065,6 +2068,20 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             for color in (0, 1):
                 k_lcp_lines(*pois_t[:3], F, p, pcav, interior, u < 0.0, color, dPb)
             release = fixed & interior & (dPb > pcav - p)
+            if it >= _MIRROR_SWEEP_AFTER:
+                # ... and, after the first 5 iterations, the mirrored sweep (elimination from the
+                # downstream end): the Brennan-Schwartz projection is exact where a line's
+                # pressurised part lies upstream of its cavitated part, not where pressure
+                # re-forms downstream of a cavitated zone - a ring face's far edge, whose
+                # boundary then crept a node per line and iteration (bench/ringpack.py --mesh
+                # 1800x180, first 8 solves: 79 -> 72 Newton iterations, the first lead-in
+                # state 15 -> 11).  Not in the first iterations: there it brought back the
+                # limit cycle of the default run's first solve (66 Newton iterations with the
+                # offsets' fallback instead of 17, test_floating_outer.py).
+                dPb.fill(0.0)
+                for color in (0, 1):
+                    k_lcp_lines(*pois_t[:3], F, p, pcav, interior, not (u < 0.0), color, dPb)
+                release |= fixed & interior & (dPb > pcav - p)
             fixed &= ~release
             dpA[release] = 0.0
         if np.any(dpA):

@@ -2063,24 +2063,23 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # a converged state is left alone.  (The band's own tridiagonal part, with the
             # Couette and elastic entries, is no M-matrix: a cold 225x23 skirt solve to 1e-9
             # then cycled to the iteration cap.)
-            dPb.fill(0.0)
+            # After the first 5 iterations the mirrored sweep (elimination from the downstream
+            # end) runs as well and the union of both is freed: the Brennan-Schwartz projection
+            # is exact where a line's pressurised part lies upstream of its cavitated part, not
+            # where pressure re-forms downstream of a cavitated zone - a ring face's far edge,
+            # whose boundary then crept a node per line and iteration (bench/ringpack.py --mesh
+            # 1800x180, first 8 solves: 79 -> 72 Newton iterations, the first lead-in state
+            # 15 -> 11).  Not in the first iterations: there it brought back the limit cycle of
+            # the default run's first solve (66 Newton iterations with the offsets' fallback
+            # instead of 17, test_floating_outer.py).
             k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, 1, *pois_t, True)
-            for color in (0, 1):
-                k_lcp_lines(*pois_t[:3], F, p, pcav, interior, u < 0.0, color, dPb)
-            release = fixed & interior & (dPb > pcav - p)
-            if it >= _MIRROR_SWEEP_AFTER:
-                # ... and, after the first 5 iterations, the mirrored sweep (elimination from the
-                # downstream end): the Brennan-Schwartz projection is exact where a line's
-                # pressurised part lies upstream of its cavitated part, not where pressure
-                # re-forms downstream of a cavitated zone - a ring face's far edge, whose
-                # boundary then crept a node per line and iteration (bench/ringpack.py --mesh
-                # 1800x180, first 8 solves: 79 -> 72 Newton iterations, the first lead-in
-                # state 15 -> 11).  Not in the first iterations: there it brought back the
-                # limit cycle of the default run's first solve (66 Newton iterations with the
-                # offsets' fallback instead of 17, test_floating_outer.py).
+            upwind_rev = u < 0.0
+            directions = (upwind_rev,) if it < _MIRROR_SWEEP_AFTER else (upwind_rev, not upwind_rev)
+            release = np.zeros_like(fixed)
+            for reverse in directions:
                 dPb.fill(0.0)
                 for color in (0, 1):
-                    k_lcp_lines(*pois_t[:3], F, p, pcav, interior, not (u < 0.0), color, dPb)
+                    k_lcp_lines(*pois_t[:3], F, p, pcav, interior, reverse, color, dPb)
                 release |= fixed & interior & (dPb > pcav - p)
             fixed &= ~release
             dpA[release] = 0.0

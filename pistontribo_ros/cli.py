@@ -253,6 +253,12 @@ def execute(plan) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, _term)
+    # Ctrl-C / SIGINT likewise, explicitly: Python installs its KeyboardInterrupt handler only if
+    # SIGINT was not ignored at start-up, and a job started in the background of a
+    # non-interactive shell (`pistontribo run &` in a script, a supervisor's shell) inherits
+    # SIGINT ignored - a SIGINT then left the run going to its end (seen in
+    # test_cli_a_second_signal_during_shutdown_still_stops_every_node under such a shell)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pistontribo_cli")
     # step: index of the last converged step received (None until the first, the initial state)

@@ -139,7 +139,7 @@ def test_missing_side_at_startup_is_named(ros_env, tmp_path):
 
 
 def test_dynamics_detects_a_killed_lubrication_node(ros_env, tmp_path):
-    env = fake_env(ros_env, FAKE_SOLVE_S="0.2")
+    env = fake_env(ros_env, FAKE_SOLVE_S="0.2", FAKE_MARK_DIR=str(tmp_path))
     params = write_params(tmp_path / "p.yaml", solver={"mesh_nx": 40, "mesh_ny": 8},
                           simulation=dict(WINDOW, end_deg=300.0))
     procs = {s: start(node_cmd("lubrication_node", params, side=s, cosim_module="fake_cosim"), env,
@@ -147,8 +147,16 @@ def test_dynamics_detects_a_killed_lubrication_node(ros_env, tmp_path):
     procs["dyn"] = start(node_cmd("dynamics_node", params, cosim_module="fake_cosim", exchange_timeout_s=120.0),
                          env, tmp_path / "dyn.log")
     try:
-        time.sleep(6.0)
+        # kill the minor side once the stepping is under way (its first trial solves done): a
+        # fixed 6 s sleep was outlasted by the start-up on a loaded machine, and a node killed
+        # before the dynamics had discovered it is a start-up failure (startup_timeout_s), not this
+        mark, t_wait = tmp_path / "minor.solved", time.time()
+        while time.time() - t_wait < 90 and procs["dyn"].poll() is None:
+            if mark.exists() and mark.read_text().split()[:1] not in ([], ["0"]):
+                break
+            time.sleep(0.2)
         assert procs["dyn"].poll() is None
+        assert mark.exists(), "the minor side never solved a step"
         procs["minor"].send_signal(signal.SIGKILL)
         t0 = time.time()
         assert procs["dyn"].wait(timeout=40) == 1

@@ -18,6 +18,9 @@ from pistontribo_ros.core.state import SIDES, PistonState, Reaction, SideReactio
 SLEEP = float(os.environ.get("FAKE_SOLVE_S", "0"))
 # FAKE_STALL="side:step:seconds": that side sleeps once, at (step, iteration 0), to lose an exchange
 _STALL = os.environ.get("FAKE_STALL", "")
+# FAKE_MARK_DIR: each solve writes "<step> <iteration>" to <dir>/<side>.solved (a test can wait
+# for the run to be under way instead of sleeping a fixed time, which a loaded machine outlasts)
+_MARK = os.environ.get("FAKE_MARK_DIR", "")
 
 
 @dataclass
@@ -71,6 +74,9 @@ class SideSolver:
         out = SideOutcome(step, iteration, rec, r, {"pressure": p, "film": film, "deflection": 0 * film},
                           self.grid)
         self._last = (step, iteration, out)
+        if _MARK:
+            with open(os.path.join(_MARK, f"{self.side}.solved"), "w", encoding="utf-8") as fh:
+                fh.write(f"{step} {iteration}\n")
         return out
 
     def _sleep(self, secs):

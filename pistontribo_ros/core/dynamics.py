@@ -223,16 +223,21 @@ class NewmarkStep:
     def _residual(self, a, reaction):
         return self.dyn.mass_matrix @ a - self.dyn.generalized_force(self.loads, reaction)
 
+    @property
+    def _e_per_a(self):
+        """Change of e per change of e'' within a step: Newmark's e = ... + beta dt^2 e''."""
+        return self.dyn.beta * self.dt ** 2
+
     def _fd_delta(self):
         # perturb the acceleration so the position moves by 1e-3 of the clearance
-        return 1e-3 * self.dyn.cfg.piston.radial_clearance_m / (self.dyn.beta * self.dt ** 2)
+        return 1e-3 * self.dyn.cfg.piston.radial_clearance_m / self._e_per_a
 
     def _trusted(self, a_from, a_to):
         """Scale the step a_from -> a_to so that neither e_t nor e_b moves by more than
         ``dynamics.newton_step_limit_m`` (e = ... + beta dt^2 e'', Newmark); returns ``a_to``
         itself when it is within."""
         step = a_to - a_from
-        de = self.dyn.beta * self.dt ** 2 * float(np.max(np.abs(step)))
+        de = self._e_per_a * float(np.max(np.abs(step)))
         if de > self.step_limit:
             return a_from + step * (self.step_limit / de)
         return a_to

@@ -1821,7 +1821,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     b = (r + 2) if (lubricant.compressible or not rigid) else 1
     linear = rigid and lubricant.is_constant and not regions
     hr = np.ascontiguousarray(h_r.T)
-    p = np.ascontiguousarray(p0.T).copy()
+    p = np.array(p0.T, order="C")  # one copy (the caller's p_init is never written)
     p[1:-1, 1:-1] = np.maximum(p[1:-1, 1:-1], pcav)
     p[0, :] = p[-1, :] = amb
     p[:, 0] = p[:, -1] = amb

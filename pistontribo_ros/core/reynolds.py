@@ -147,6 +147,8 @@ from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
+_STEP_THETA = 0.9  # banded: largest fall of a free node's pressure excess over p_cav in one Newton step
+
 _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reynolds)
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
@@ -2262,6 +2264,19 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         p_new = np.empty((ny, nx))
         k_take_step(p, dp, om, pcav, amb, interior, p_new, rows)
         pchange = float(rows[:, 0].max()) / max(float(rows[:, 1].max()) - pcav, 1.0)
+        if _STEP_THETA < 1.0 and not line_lcp:
+            # Banded line Jacobian: a free node's pressure falls by at most _STEP_THETA of its
+            # excess over p_cav in one step; it closes through the active-set rule of the next
+            # iteration.  The projected step max(p + dp, p_cav) closed the compression ring's
+            # starved inlet (its first 4 pressurised nodes, 1-18 % of the peak pressure) on
+            # single lines of a paper-mesh ring-pack solve, the next iterations re-opened it,
+            # and the load took ~5 iterations to recover (so also with the GMRES solved to
+            # 1e-7: the step itself overshoots there).  bench/ringpack.py --mesh 1800x180,
+            # first 8 solves from one warm-up state: 72 -> 51 Newton iterations (129 -> 104
+            # GMRES); 0.5: 62, 0.95: 49, 0.99: 47.  A converged state is left alone (dp -> 0).
+            floor = np.where(fixed | ~interior, -np.inf, pcav + (1.0 - _STEP_THETA) * (p - pcav))
+            np.maximum(p_new, floor, out=p_new)
+            pchange = float(np.abs(p_new - p).max()) / max(float(p_new.max()) - pcav, 1.0)
         p = p_new
         offsets = offsets + om * dc
 

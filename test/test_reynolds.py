@@ -652,10 +652,17 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     assert 0 < want.sum() < want.size and fmax.max() == np.abs(np.where(want, 0.0, F)).max()
     dp = rng.standard_normal((ny, nx))
     p_new = np.empty((ny, nx))
-    R._take_step(p, dp, 0.7, pcav, amb, interior, p_new, rows)
+    R._take_step(p, dp, 0.7, pcav, amb, interior, fixed, 0.0, p_new, rows)
     ref_new = np.where(interior, np.maximum(p + 0.7 * dp, pcav), amb)
     np.testing.assert_array_equal(p_new, ref_new)
     assert rows[:, 0].max() == np.abs(ref_new - p).max() and rows[:, 1].max() == ref_new.max()
+    # with the free nodes' step limit: a free node keeps at least 0.1 of its excess over p_cav
+    R._take_step(p, dp, 0.7, pcav, amb, interior, fixed, 0.1, p_new, rows)
+    lo = np.where(fixed, pcav, pcav + 0.1 * (p - pcav))
+    ref_lim = np.where(interior, np.maximum(p + 0.7 * dp, lo), amb)
+    np.testing.assert_array_equal(p_new, ref_lim)
+    assert np.any(ref_lim != ref_new)  # the limit acted on some free node
+    assert rows[:, 0].max() == np.abs(ref_lim - p).max() and rows[:, 1].max() == ref_lim.max()
 
 
 @pytest.mark.parametrize("b", [2, 4])

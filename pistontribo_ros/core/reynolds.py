@@ -147,14 +147,13 @@ from .lubricant import Lubricant
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
-_STEP_THETA = 0.9  # banded: largest fall of a free node's pressure excess over p_cav in one Newton step
-
 _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reynolds)
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
 _OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
+_STEP_THETA = 0.9  # banded: largest fall of a free node's pressure excess over p_cav in one Newton step
 _MIRROR_SWEEP_AFTER = 5  # Newton iterations before the banded free-set predictor also sweeps mirrored
 _MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
 __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
@@ -731,9 +730,10 @@ def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, fmax):
 
 
 @njit(cache=True, parallel=True)
-def _take_step(p, dp, om, pcav, amb, interior, p_new, rows):
-    """p_new = max(p + om dp, p_cav) (p = ambient off the interior); rows[j] = (max |p_new - p|,
-    max p_new) of line j."""
+def _take_step(p, dp, om, pcav, amb, interior, fixed, keep, p_new, rows):
+    """p_new = max(p + om dp, p_cav) (p = ambient off the interior), and on the free interior
+    nodes (``fixed`` False) at least p_cav + keep (p - p_cav) (keep = 0: the plain projection);
+    rows[j] = (max |p_new - p|, max p_new) of line j."""
     ny, nx = p.shape
     for j in prange(ny):
         a = 0.0
@@ -741,8 +741,11 @@ def _take_step(p, dp, om, pcav, amb, interior, p_new, rows):
         for i in range(nx):
             if interior[j, i]:
                 v = p[j, i] + om * dp[j, i]
-                if v < pcav:
-                    v = pcav
+                lo = pcav
+                if keep > 0.0 and not fixed[j, i] and p[j, i] > pcav:
+                    lo = pcav + keep * (p[j, i] - pcav)
+                if v < lo:
+                    v = lo
             else:
                 v = amb
             d = abs(v - p[j, i])
@@ -2262,21 +2265,18 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             if pk > 0.0 and dmax > 2.0 * pk:
                 om = omega * 2.0 * pk / dmax
         p_new = np.empty((ny, nx))
-        k_take_step(p, dp, om, pcav, amb, interior, p_new, rows)
+        # Banded line Jacobian: a free node's pressure falls by at most _STEP_THETA of its
+        # excess over p_cav in one step; it closes through the active-set rule of the next
+        # iteration.  The projected step max(p + dp, p_cav) closed the compression ring's
+        # starved inlet (its first 4 pressurised nodes, 1-18 % of the peak pressure) on
+        # single lines of a paper-mesh ring-pack solve, the next iterations re-opened it,
+        # and the load took ~5 iterations to recover (so also with the GMRES solved to
+        # 1e-7: the step itself overshoots there).  bench/ringpack.py --mesh 1800x180,
+        # first 8 solves from one warm-up state: 72 -> 51 Newton iterations (129 -> 104
+        # GMRES); 0.5: 62, 0.95: 49, 0.99: 47.  A converged state is left alone (dp -> 0).
+        keep = 0.0 if line_lcp else 1.0 - _STEP_THETA
+        k_take_step(p, dp, om, pcav, amb, interior, fixed, keep, p_new, rows)
         pchange = float(rows[:, 0].max()) / max(float(rows[:, 1].max()) - pcav, 1.0)
-        if _STEP_THETA < 1.0 and not line_lcp:
-            # Banded line Jacobian: a free node's pressure falls by at most _STEP_THETA of its
-            # excess over p_cav in one step; it closes through the active-set rule of the next
-            # iteration.  The projected step max(p + dp, p_cav) closed the compression ring's
-            # starved inlet (its first 4 pressurised nodes, 1-18 % of the peak pressure) on
-            # single lines of a paper-mesh ring-pack solve, the next iterations re-opened it,
-            # and the load took ~5 iterations to recover (so also with the GMRES solved to
-            # 1e-7: the step itself overshoots there).  bench/ringpack.py --mesh 1800x180,
-            # first 8 solves from one warm-up state: 72 -> 51 Newton iterations (129 -> 104
-            # GMRES); 0.5: 62, 0.95: 49, 0.99: 47.  A converged state is left alone (dp -> 0).
-            floor = np.where(fixed | ~interior, -np.inf, pcav + (1.0 - _STEP_THETA) * (p - pcav))
-            np.maximum(p_new, floor, out=p_new)
-            pchange = float(np.abs(p_new - p).max()) / max(float(p_new.max()) - pcav, 1.0)
         p = p_new
         offsets = offsets + om * dc
 

@@ -76,7 +76,11 @@ or compressible) the same sweep, on the Poiseuille lines alone, only predicts th
 the cavitated nodes it pressurises are freed for the Newton step (a cold 225x23 skirt solve to
 1e-9: 44 -> 7 Newton iterations compressible, 47 -> 9 elastic); after 5 iterations the
 mirrored sweep (elimination from the downstream end) frees too, for pressure re-forming
-downstream of a cavitated zone (a ring face's far edge).
+downstream of a cavitated zone (a ring face's far edge).  There, too, a free node's pressure
+falls by at most ``_STEP_THETA`` (0.9) of its excess over p_cav in one step and closes
+through the next iteration's active-set rule (a ring's starved inlet, closed on single lines
+by the projected step and re-opened by the next iterations, cost a paper-mesh ring-pack
+solve ~5 Newton iterations).
 
 Newton system: effective-influence Newton-Raphson (EIN; Jalali-Vahid et al. 1998, seed eq.
 23-24).  The Jacobian holds the frozen Poiseuille operator, the derivative of the Couette and
@@ -105,10 +109,10 @@ Once a GMRES solve reaches 6 iterations the preconditioner becomes two-level for
 of the solve, from that GMRES iteration on (``_CoarseElastic``): a dense coarse system of
 ~42 n^(1/3) hats (every x-line up to 100 lines, every second one beyond) carries the
 far-field deflection that the x-band of EIN misses - pressure shapes smooth along x over a
-few lines, whose deflection reaches the own and the neighbour lines alike.  Its LU is kept for the rest of the solve and rebuilt after a
-GMRES solve that again took 6 iterations once the free set has moved by more than 1 % of the
-nodes since the build (``bench/solver.py`` elastic 1800x180: 73 -> 37 GMRES iterations,
-8.5 -> 6.8 s; a 2821-hat LU costs 0.55 s there).
+few lines, whose deflection reaches the own and the neighbour lines alike.  Its LU is kept
+for the rest of the solve and rebuilt after a GMRES solve that again took 6 iterations once
+the free set has moved by more than 1 % of the nodes since the build (``bench/solver.py``
+elastic 1800x180: 73 -> 37 GMRES iterations, 8.5 -> 6.8 s; a 2821-hat LU costs 0.55 s there).
 The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
@@ -2076,7 +2080,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # 1800x180, first 8 solves: 79 -> 72 Newton iterations, the first lead-in state
             # 15 -> 11).  Not in the first iterations: there it brought back the limit cycle of
             # the default run's first solve (66 Newton iterations with the offsets' fallback
-            # instead of 17, test_floating_outer.py).
+            # instead of 17, test_floating_outer.py).  Since the free nodes' step limit
+            # (_STEP_THETA, below) that solve takes the fallback anyway (71), so the gate is
+            # kept only for the ring-pack counts it was measured with; not re-measured.
             k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, 1, *pois_t, True)
             upwind_rev = u < 0.0
             directions = (upwind_rev,) if it < _MIRROR_SWEEP_AFTER else (upwind_rev, not upwind_rev)

@@ -22,6 +22,7 @@ import pistontribo_ros.core.reynolds as reynolds
 from pistontribo_ros.core.config import Config
 from pistontribo_ros.core.cosim import CoupledStepper, SideSolver
 from pistontribo_ros.core.dynamics import DynState
+from pistontribo_ros.core.state import PistonState
 
 # piston state at the window start after the shipped warm-up (2 cycles at 120x12, as
 # `pistontribo run` computes it; taken from its result)
@@ -65,7 +66,8 @@ def test_first_default_run_solve_converges_on_the_ring_load_root(captured, monke
     # (the outer iteration) finds the root, with or without the free-set prediction: whether
     # it escapes the cycle first is a matter of the iteration's path (17 Newton iterations
     # without the fallback with the sweep before the free nodes' step limit _STEP_THETA, 71
-    # with it, which cut the paper-mesh ring-pack solves' 72 to 51).
+    # with it, which cut the paper-mesh ring-pack solves' 72 to 51; 68 since the outer
+    # iteration's forcing, _OFFSET_OUTER_FORCING).
     assert res.nit > reynolds._OFFSET_OUTER_AFTER  # the fallback was needed
     assert res.nit <= cfg.solver.max_iterations
     oil, comp = kw["floating"]
@@ -91,3 +93,34 @@ def test_without_the_fallback_the_same_solve_hits_the_cap(monkeypatch):
     rec = _step0(Config())
     assert rec["converged"] == 0.0
     assert rec["iterations"] == Config().solver.max_iterations
+
+
+# the minor side's first lead-in state of the same run (-84 deg, the warm-up's; solved steady
+# and cold on the window's mesh before step 0, as SideSolver.commit does)
+_LEAD_IN_0 = PistonState(time_s=-2.2222222222222088e-4, crank_angle_rad=-1.466076571675232,
+                         x_dot_m_s=42.43943594914025, e_t_m=-9.179400383664463e-05, e_b_m=-1.4124208023594719e-05,
+                         e_t_dot_m_s=0.12496049134373764, e_b_dot_m_s=-0.07740755461395432,
+                         gas_pressure_Pa=200347.48221476554)
+
+
+@pytest.mark.parametrize("forcing", [0.0, reynolds._OFFSET_OUTER_FORCING])
+def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_need(captured, monkeypatch, forcing):
+    # Both rings' loads are far off (oil-control ring 121 N against 239 N, compression ring
+    # 36 N against 45 N) when the fallback starts, and the compression ring's load is nearly
+    # flat in its offset (46-77 N from 20 to 80 um): with the pressure converged to tol before
+    # each outer step (5-12 Newton iterations), 5 outer steps fit under the cap and the solve
+    # ends at a load error of 0.48; converged to a tenth of the load error, it converges.
+    monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", forcing)
+    cfg = Config()
+    sol = SideSolver(cfg, "minor", _MESH)
+    sol.contact.solve(_LEAD_IN_0)
+    (_h, _dx, _dy, _u, _lub), kw, res = captured[-1]
+    if forcing == 0.0:
+        assert not res.success and res.nit == cfg.solver.max_iterations
+        assert max(abs(ld - reg.target_load_N) / reg.target_load_N
+                   for ld, reg in zip(res.region_loads_N, kw["floating"])) > 0.1
+        return
+    assert res.success, res.message
+    assert reynolds._OFFSET_OUTER_AFTER < res.nit < cfg.solver.max_iterations
+    for load, reg in zip(res.region_loads_N, kw["floating"]):
+        assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N

@@ -157,6 +157,7 @@ _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front p
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
 _OFFSET_OUTER_AFTER = 40  # bordered Newton iterations before the floating offsets fall back to an outer iteration
 _OFFSET_OUTER_WINDOW = 8  # ... if a load error above residual_tol is among this many last iterations
+_OFFSET_OUTER_FORCING = 0.1  # outer iteration: the pressure is converged to this fraction of the load error
 _STEP_THETA = 0.9  # banded: largest fall of a free node's pressure excess over p_cav in one Newton step
 _MIRROR_SWEEP_AFTER = 5  # Newton iterations before the banded free-set predictor also sweeps mirrored
 _MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
@@ -2010,7 +2011,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # offsets are held while the pressure converges, then moved by a Broyden step on
             # the region loads (_outer_offsets).
             outer = True
-        if outer and res_norm <= rtol_res and pchange <= tol:
+        # An outer step needs the loads only as accurately as it corrects them: the pressure is
+        # converged to a pressure change of _OFFSET_OUTER_FORCING x the load error (tol once the
+        # loads are within residual_tol, so the solve's own test is unchanged).  Fully converged
+        # each time (5-12 Newton iterations an outer step), the first lead-in solve of the
+        # default run's minor side (-84 deg, 225x23, cold) hit the 100-iteration cap after 5
+        # outer steps at a load error of 0.48; with 0.1 it converges in 89 (0.03: the cap at a
+        # load error of 0.026; 0.3: 94), and test_floating_outer's solve in 68 instead of 71.
+        if outer and res_norm <= rtol_res and pchange <= max(tol, _OFFSET_OUTER_FORCING * load_err):
             nit += 1
             hks = [_region_min_film(m, interior, h_raw) for m in masks]
             if outer_B is None:
@@ -2081,8 +2089,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # 15 -> 11).  Not in the first iterations: there it brought back the limit cycle of
             # the default run's first solve (66 Newton iterations with the offsets' fallback
             # instead of 17, test_floating_outer.py).  Since the free nodes' step limit
-            # (_STEP_THETA, below) that solve takes the fallback anyway (71), so the gate is
-            # kept only for the ring-pack counts it was measured with; not re-measured.
+            # (_STEP_THETA, below) that solve takes the fallback either way, in 71 Newton
+            # iterations with the gate and 78 without; the ring-pack solves from one cached
+            # warm-up state take 51 Newton / 104 GMRES iterations with it, 51 / 105 without.
             k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, 1, *pois_t, True)
             upwind_rev = u < 0.0
             directions = (upwind_rev,) if it < _MIRROR_SWEEP_AFTER else (upwind_rev, not upwind_rev)

@@ -34,6 +34,9 @@ import time
 from . import __version__, layouts
 
 EXIT_BAD_INPUT = 2
+# seconds a dead solver or bench node is left to the dynamics node to report (its own check:
+# no publisher for gone_grace_s = 2 s after the 4 s participant lease of config/fastdds_shm.xml)
+DEAD_NODE_DEFER_S = 20.0
 
 _ARG_KEYS = {  # CLI argument -> parameter key (for error messages)
     "--start-deg": "simulation.start_deg", "--end-deg": "simulation.end_deg",
@@ -298,6 +301,7 @@ def execute(plan) -> int:
                                            stdin=subprocess.DEVNULL, start_new_session=True)
         with open(os.path.join(logs, "pids.json"), "w", encoding="utf-8") as fh:
             json.dump({"cli": os.getpid(), **{n: p.pid for n, p in procs.items()}}, fh)
+        died = {}  # node name -> time its exit was first seen
         while True:
             rclpy.spin_once(node, timeout_sec=0.1)
             dyn = procs["dynamics"].poll()
@@ -311,8 +315,19 @@ def execute(plan) -> int:
                     reason = (prog["status"] or {}).get("reason") or _last_error(logs, "dynamics") \
                         or f"dynamics_node exited with code {dyn}"
                 break
-            dead = [(n, p.returncode) for n, p in procs.items() if n != "dynamics" and p.poll() is not None
-                    and not (n.startswith(("lubrication", "bench")) and prog["status"])]
+            # The solver and bench nodes exit once the dynamics node has announced the end; one
+            # that dies while the run is under way is left to the dynamics node for a while (it
+            # names the exchange it was waiting for), and if the dynamics node has not ended the
+            # run by then (it finds the node gone through the DDS graph, which a loaded machine
+            # can delay), the CLI ends it itself
+            now = time.monotonic()
+            for n, p in procs.items():
+                if n != "dynamics" and p.poll() is not None:
+                    died.setdefault(n, now)
+            state = (prog["status"] or {}).get("state")
+            dead = [(n, procs[n].returncode) for n, t_dead in died.items()
+                    if not (n.startswith(("lubrication", "bench")) and state is not None
+                            and (state != "started" or now - t_dead < DEAD_NODE_DEFER_S))]
             if dead:
                 name, code = dead[0]
                 what = (f"lubrication node of side {name.split('_', 1)[1]}" if name.startswith("lubrication")

@@ -205,6 +205,37 @@ def test_cli_killing_a_lubrication_node_ends_the_run_with_a_clear_error_and_a_re
     assert steps and steps == list(range(len(steps)))
 
 
+def test_cli_ends_the_run_itself_when_the_dynamics_node_does_not_report_a_dead_solver(ros_env, tmp_path):
+    # the dynamics node finds a killed lubrication node through the DDS graph; if it does not
+    # end the run (here: it is stopped), the CLI does, DEAD_NODE_DEFER_S after the death (a
+    # full make test once waited past 90 s for a dynamics node that never reported)
+    from pistontribo_ros.cli import DEAD_NODE_DEFER_S
+    env = fake_env(ros_env, FAKE_SOLVE_S="0.1")
+    out = tmp_path / "run"
+    p = _start_long_fake_run(env, out)
+    pids = {}
+    try:
+        time.sleep(2.0)
+        assert p.poll() is None
+        pids = json.loads((out / "logs" / "pids.json").read_text())
+        os.kill(pids["dynamics"], signal.SIGSTOP)
+        os.kill(pids["lubrication_major"], signal.SIGKILL)
+        t0 = time.time()
+        stdout, stderr = p.communicate(timeout=DEAD_NODE_DEFER_S + 60)
+        took = time.time() - t0
+    finally:
+        if p.poll() is None:
+            p.terminate()
+            p.communicate(timeout=60)
+        if "dynamics" in pids and _alive(pids["dynamics"]):
+            os.kill(pids["dynamics"], signal.SIGKILL)
+    assert p.returncode == 1, stdout + stderr
+    assert "lubrication node of side major exited with code -9 during the run" in stderr, stderr
+    assert DEAD_NODE_DEFER_S <= took, took
+    assert not any(_alive(pid) for name, pid in pids.items() if name != "cli")
+    assert bagio.bag_info(out / "bag")["complete"]
+
+
 def _alive(pid):
     try:
         os.kill(pid, 0)

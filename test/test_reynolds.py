@@ -480,6 +480,49 @@ def test_couette_self_weights_are_the_diagonal_of_the_upwind_term(u):
         assert S[1, i] == pytest.approx(u * w[i], rel=1e-14)
 
 
+@pytest.mark.parametrize("u", [3.0, -3.0])
+@pytest.mark.parametrize("cols", [(20, 24), (1, 3), (26, 28)])
+def test_offset_column_on_the_region_columns_equals_the_whole_grid_difference(u, cols):
+    # a floating region's offset sensitivity dF/dc is computed on its columns +- the stencil
+    # reach only: exactly the one-sided difference of the residual over the whole grid (a
+    # region inside, at the left edge and at the right edge, either sliding direction)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(11)
+    ny, nx, dx, dy, dtinv = 9, 30, 2e-5, 7e-4, 250.0
+    p = rng.uniform(0.0, 5e6, (ny, nx))
+    h = rng.uniform(1e-6, 3e-6, (ny, nx))
+    rho = rng.uniform(800.0, 850.0, (ny, nx))
+    eta = rng.uniform(0.01, 0.03, (ny, nx))
+    gp = rng.uniform(0.8e-3, 2.5e-3, (ny, nx))
+    mask = np.zeros((ny, nx))
+    mask[:, cols[0]:cols[1]] = 1.0
+    fixed = rng.uniform(size=(ny, nx)) < 0.2
+    Ax, Ay = np.empty((ny, nx - 1)), np.empty((ny - 1, nx))
+    R._faces_s(rho, h, eta, Ax, Ay)
+    F = np.empty((ny, nx))
+    R._residual_s(p, rho * h, gp, Ax, Ay, u, dx, dy, dtinv, F)
+    box = R._region_box(mask)
+    a, b, s0, s1 = box
+    assert s1 - s0 < nx
+    col = R._offset_column(p, h, rho, eta, gp, F, mask, box, u, dx, dy, dtinv, fixed)
+    hk = float(np.min(h[mask > 0]))
+    delta = 1e-4 * hk
+    R._faces_s(rho, h + delta * mask, eta, Ax, Ay)
+    Fp = np.empty((ny, nx))
+    R._residual_s(p, rho * (h + delta * mask), gp, Ax, Ay, u, dx, dy, dtinv, Fp)
+    ref = (Fp - F) / delta
+    ref[fixed] = 0.0
+    assert np.array_equal(col, ref)
+    nz = np.nonzero(np.any(ref != 0.0, axis=0))[0]
+    assert a <= nz.min() and nz.max() < b
+    # the box is no wider than the stencil: the upwind Couette stencil reaches 2 columns
+    # downstream of the region (the Poiseuille faces 1 upstream)
+    if u > 0 and b < nx:
+        assert nz.max() == b - 1
+    if u < 0 and a > 0:
+        assert nz.min() == a
+
+
 @pytest.mark.parametrize("serial", [False, True])
 def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     # b = 1 (rigid, incompressible) runs unrolled twins of the banded multigrid kernels: the

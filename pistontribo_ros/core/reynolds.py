@@ -1695,6 +1695,42 @@ def _region_min_film(mask, interior, h_raw):
     return float(np.min(np.where((mask > 0) & interior, h_raw, np.inf)))
 
 
+def _region_box(mask):
+    """(a, b, s0, s1) of a floating region's (ny, nx) mask: the residual rows its offset moves
+    are the columns a..b-1 (its own +- 2, the upwind Couette stencil's reach; the Poiseuille
+    faces reach 1), and s0..s1-1 adds the 2 columns on each side that a residual there reads
+    (clipped to the grid; test_reynolds fails with 1)."""
+    nx = mask.shape[1]
+    c = np.nonzero(mask.any(axis=0))[0]
+    a, b = max(0, int(c[0]) - 2), min(nx, int(c[-1]) + 3)
+    return a, b, max(0, a - 2), min(nx, b + 2)
+
+
+def _offset_column(p, h, rho, eta, gp, F, mask, box, u, dx, dy, dtinv, fixed):
+    """dF/dc of a floating region's offset c by a one-sided difference of the residual F (zero
+    on the ``fixed`` rows), computed on the region's columns (``box``, :func:`_region_box`)
+    instead of the whole grid: the same numbers (a ring region is ~2 % of the paper mesh's
+    columns).  Returns the (ny, nx) column."""
+    a, b, s0, s1 = box
+    hb = np.ascontiguousarray(h[:, s0:s1])
+    mb = np.ascontiguousarray(mask[:, s0:s1])
+    hk = float(np.min(np.where(mb > 0, hb, np.inf)))
+    delta = 1e-4 * max(hk, 1e-9)
+    hpert = hb + delta * mb
+    rb = np.ascontiguousarray(rho[:, s0:s1])
+    ny, w = hb.shape
+    Axp = np.empty((ny, w - 1))
+    Ayp = np.empty((ny - 1, w))
+    _faces_s(rb, hpert, np.ascontiguousarray(eta[:, s0:s1]), Axp, Ayp)
+    Fb = np.empty((ny, w))
+    _residual_s(np.ascontiguousarray(p[:, s0:s1]), rb * hpert, np.ascontiguousarray(gp[:, s0:s1]), Axp, Ayp,
+                u, dx, dy, dtinv, Fb)
+    sk = np.zeros(F.shape)
+    sk[:, a:b] = (Fb[:, a - s0:b - s0] - F[:, a:b]) / delta
+    sk[fixed] = 0.0
+    return sk
+
+
 def _scaling_step(load, target, hk):
     """Offset step from the hydrodynamic scaling load ~ h^-2 towards the target (the film
     ``hk`` changes by a factor sqrt(load / target), clipped to 0.5-2)."""
@@ -1817,6 +1853,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         _finite_scalar(f"floating[{k}].target_load_N", reg.target_load_N)
         _finite_scalar(f"floating[{k}].offset_init_m", reg.offset_init_m)
         masks.append(np.ascontiguousarray(m.T).astype(float))
+    boxes = [_region_box(m) for m in masks]
     if p_init_Pa is not None:
         p0 = _field("p_init_Pa", p_init_Pa, h_r.shape)
     else:
@@ -1875,7 +1912,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     Axf = np.zeros((ny, nx - 1))
     Ayf = np.zeros((ny - 1, nx))
     F = np.zeros((ny, nx))
-    Fpert = np.zeros((ny, nx))
     diag = np.ones((ny, nx))
     rhs = np.zeros((ny, nx))
     e = np.zeros((ny, nx))
@@ -2173,17 +2209,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         cols = []
         if regions and not outer:
             for k in range(len(regions)):
-                hk = float(np.min(np.where(masks[k] > 0, h, np.inf)))
-                delta = 1e-4 * max(hk, 1e-9)
-                hpert = h + delta * masks[k]
-                gk = rho * hpert
-                Axp = np.empty_like(Axf)
-                Ayp = np.empty_like(Ayf)
-                k_faces(rho, hpert, eta, Axp, Ayp)
-                k_residual(p, gk, gp, Axp, Ayp, u, dx, dy, dtinv, Fpert)
-                sk = (Fpert - F) / delta
-                sk[fixed] = 0.0
-                cols.append(sk)
+                cols.append(_offset_column(p, h, rho, eta, gp, F, masks[k], boxes[k], u, dx, dy, dtinv, fixed))
         border = None
         if cols and not rigid:
             # elastic: the offsets are solved with the pressure, in one bordered GMRES

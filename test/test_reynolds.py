@@ -543,16 +543,18 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     mask = np.zeros((ny, nx))
     k["_apply_mask"](fixed, b, B0, Bm, Bp, mask)
     W = np.zeros((ny, nx, 3))
-    k["_factor_lines"](B0, b, W, np.zeros((ny, nx, 1)), np.zeros((ny, nx), dtype=np.int64))
+    k["_factor_lines"](B0, b, W, np.zeros((ny, nx, 1)), np.zeros((ny, nx), dtype=np.int64),
+                       np.zeros(ny, dtype=np.int64))
     Wg = np.zeros((ny, nx, 4))
     Lm = np.zeros((ny, nx, 1))
     piv = np.zeros((ny, nx), dtype=np.int64)
-    k["_factor_lines"](B0, b, Wg, Lm, piv)
+    ubw = np.zeros(ny, dtype=np.int64)
+    k["_factor_lines"](B0, b, Wg, Lm, piv, ubw)
     rhs = rng.standard_normal((ny, nx))
     e_gen = rng.standard_normal((ny, nx))
     e_tri = e_gen.copy()
     for color in (0, 1, 1, 0):
-        k["_zebra_sweep"](Wg, Lm, piv, Bm, Bp, b, rhs, e_gen, color)
+        k["_zebra_sweep"](Wg, Lm, piv, ubw, Bm, Bp, b, rhs, e_gen, color)
         k["_zebra_sweep_tri"](W, Bm, Bp, rhs, e_tri, color)
     np.testing.assert_allclose(e_tri, e_gen, rtol=1e-13, atol=1e-13)
     r_gen = np.empty((ny, nx))
@@ -590,7 +592,8 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
     W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
     Lm = np.zeros((ny, nx, b))
     piv = np.zeros((ny, nx), dtype=np.int64)
-    R._factor_lines(B0, b, W, Lm, piv)
+    ubw = np.zeros(ny, dtype=np.int64)
+    R._factor_lines(B0, b, W, Lm, piv, ubw)
     ym = np.ascontiguousarray(Bm[:, :, b])
     yp = np.ascontiguousarray(Bp[:, :, b])
     sweep, res = (R._zebra_sweep_tri, R._residual_op_tri) if b == 1 else (R._zebra_sweep, R._residual_op)
@@ -604,8 +607,8 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
             if b == 1:
                 sweep(W, Bm, Bp, rhs, e_band, color)
             else:
-                sweep(W, Lm, piv, Bm, Bp, b, rhs, e_band, color)
-            sweep_yd(W, Lm, piv, ym, yp, b, rhs, e_yd, color)
+                sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e_band, color)
+            sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e_yd, color)
         np.testing.assert_allclose(e_yd, e_band, rtol=1e-12, atol=1e-12 * np.abs(e_band).max())
         r_band = np.empty((ny, nx))
         r_yd = np.empty((ny, nx))
@@ -708,22 +711,30 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     assert rows[:, 0].max() == np.abs(ref_lim - p).max() and rows[:, 1].max() == ref_lim.max()
 
 
+@pytest.mark.parametrize("dominant", [False, True])
 @pytest.mark.parametrize("b", [2, 4])
-def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b):
-    # the multigrid smoother's exact line solver: banded LU with partial pivoting; the lines
-    # are not diagonally dominant (random signs, small diagonal), so rows are swapped, and
-    # every line must match a dense solve
+def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b, dominant):
+    # the multigrid smoother's exact line solver: banded LU with partial pivoting, its loops
+    # cut at each row's last non-zero column.  Lines that are not diagonally dominant (random
+    # signs, small diagonal) swap rows and fill U up to 2b; dominant ones swap none and keep
+    # U's bandwidth b (as the ring-pack solves' lines do); every line must match a dense solve
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(b)
     ny, nx, nb = 4, 40, 2 * b + 1
     B0 = rng.uniform(-1.0, 1.0, (ny, nx, nb))
-    B0[:, :, b] *= 0.05
+    B0[:, :, b] = 2.0 * nb if dominant else 0.05 * B0[:, :, b]
     W = np.zeros((ny, nx, 3 * b + 1))
     Lm = np.zeros((ny, nx, b))
     piv = np.zeros((ny, nx), dtype=np.int64)
-    R._factor_lines(B0, b, W, Lm, piv)
+    ubw = np.zeros(ny, dtype=np.int64)
+    R._factor_lines(B0, b, W, Lm, piv, ubw)
     swap = piv - np.arange(nx)[None, :]
-    assert swap.any() and swap.max() <= b and swap.min() >= 0
+    if dominant:
+        assert not swap.any() and np.all(ubw == b)
+        assert not W[:, :, 2 * b + 1:].any()  # no fill
+    else:
+        assert swap.any() and swap.max() <= b and swap.min() >= 0
+        assert np.all(ubw > b) and ubw.max() <= 2 * b
     for j in range(ny):
         A = np.zeros((nx, nx))
         for i in range(nx):
@@ -733,7 +744,7 @@ def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b):
                     A[i, col] = B0[j, i, k]
         rhs = rng.standard_normal(nx)
         x = rhs.copy()
-        R._band_solve(W[j], Lm[j], piv[j], nx, b, x)
+        R._band_solve(W[j], Lm[j], piv[j], nx, b, x, ubw[j])
         np.testing.assert_allclose(x, np.linalg.solve(A, rhs), rtol=1e-9, atol=1e-9 * np.abs(x).max())
 
 

@@ -166,9 +166,18 @@ __all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_l
 
 @njit(cache=True)
 def _band_lu(W, Lm, piv, n, b):
-    """In-place LU with partial pivoting of one banded line matrix.
+    """In-place LU with partial pivoting of one banded line matrix; returns the upper
+    bandwidth of U (b without a row swap, at most 2b).
 
-    W[i, k] holds A[i, i + k - b] for k = 0..3b (k > 2b is fill, zero on entry)."""
+    W[i, k] holds A[i, i + k - b] for k = 0..3b (k > 2b is fill, zero on entry).  Each row's
+    last possibly non-zero column (ext) is tracked, and the swaps and eliminations stop there:
+    the entries beyond are exact zeros, so the factors are those of the full loops (the
+    multigrid's lines of the ring-pack solves swap no row: factor 19.4 -> 15.6 ms, a sweep's
+    line solves 4.7 -> 4.0 ms on 180 lines of 1800 nodes at b = 4)."""
+    ext = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        ext[r] = min(r + b, n - 1)
+    ubw = b
     for c in range(n):
         best = c
         bv = abs(W[c, b])
@@ -179,14 +188,18 @@ def _band_lu(W, Lm, piv, n, b):
                 best = r
                 bv = v
         piv[c] = best
-        cmax = min(c + 2 * b, n - 1)
         if best != c:
-            for col in range(c, cmax + 1):
+            for col in range(c, max(ext[c], ext[best]) + 1):
                 kc = col - c + b
                 kr = col - best + b
                 tmp = W[c, kc]
                 W[c, kc] = W[best, kr]
                 W[best, kr] = tmp
+            t = ext[c]
+            ext[c] = ext[best]
+            ext[best] = t
+        cmax = ext[c]
+        ubw = max(ubw, cmax - c)
         d = W[c, b]
         if d == 0.0:
             d = 1e-300
@@ -198,10 +211,13 @@ def _band_lu(W, Lm, piv, n, b):
             if l != 0.0:
                 for col in range(c + 1, cmax + 1):
                     W[r, col - r + b] -= l * W[c, col - c + b]
+                ext[r] = max(ext[r], cmax)
+    return ubw
 
 
 @njit(cache=True)
-def _band_solve(W, Lm, piv, n, b, x):
+def _band_solve(W, Lm, piv, n, b, x, ubw):
+    """x = A^-1 x with the factors of _band_lu (``ubw``: its upper bandwidth of U)."""
     for c in range(n):
         pc = piv[c]
         if pc != c:
@@ -214,7 +230,7 @@ def _band_solve(W, Lm, piv, n, b, x):
                 x[r] -= Lm[c, r - c - 1] * xc
     for c in range(n - 1, -1, -1):
         s = x[c]
-        for col in range(c + 1, min(c + 2 * b, n - 1) + 1):
+        for col in range(c + 1, min(c + ubw, n - 1) + 1):
             s -= W[c, col - c + b] * x[col]
         x[c] = s / W[c, b]
 
@@ -246,7 +262,7 @@ def _tri_solve(W, n, x):
 
 
 @njit(cache=True, parallel=True)
-def _factor_lines(B0, b, W, Lm, piv):
+def _factor_lines(B0, b, W, Lm, piv, ubw):
     ny, nx, nb = B0.shape
     if b == 1:
         for j in prange(ny):
@@ -258,11 +274,11 @@ def _factor_lines(B0, b, W, Lm, piv):
                 W[j, i, k] = B0[j, i, k] if k < nb else 0.0
             for k in range(b):
                 Lm[j, i, k] = 0.0
-        _band_lu(W[j], Lm[j], piv[j], nx, b)
+        ubw[j] = _band_lu(W[j], Lm[j], piv[j], nx, b)
 
 
 @njit(cache=True, parallel=True)
-def _zebra_sweep(W, Lm, piv, Bm, Bp, b, rhs, e, color):
+def _zebra_sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e, color):
     """x-line Gauss-Seidel on the lines j = color, color + 2, ... (in parallel)."""
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
@@ -282,7 +298,7 @@ def _zebra_sweep(W, Lm, piv, Bm, Bp, b, rhs, e, color):
         if b == 1:
             _tri_solve(W[j], nx, x)
         else:
-            _band_solve(W[j], Lm[j], piv[j], nx, b, x)
+            _band_solve(W[j], Lm[j], piv[j], nx, b, x, ubw[j])
         for i in range(nx):
             e[j, i] = x[i]
 
@@ -496,7 +512,7 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out):
 # bands.  test_reynolds checks each against its banded twin.
 
 @njit(cache=True, parallel=True)
-def _zebra_sweep_yd(W, Lm, piv, ym, yp, b, rhs, e, color):
+def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color):
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
     for jj in prange(nl):
@@ -518,7 +534,7 @@ def _zebra_sweep_yd(W, Lm, piv, ym, yp, b, rhs, e, color):
         else:  # gathered into e[j] (its own gather reads only the neighbour lines), solved in place
             for i in range(nx):
                 ej[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
-            _band_solve(W[j], Lm[j], piv[j], nx, b, ej)
+            _band_solve(W[j], Lm[j], piv[j], nx, b, ej, ubw[j])
 
 
 @njit(cache=True, parallel=True)
@@ -1023,7 +1039,8 @@ _residual_op_yd_s = _serial_twin(_residual_op_yd)
 
 
 class _Level:
-    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "rhs", "e", "res", "ny", "par", "ym", "yp", "yd")
+    __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
+                 "yd")
 
     def __init__(self, ny, nx, b):
         nb = 2 * b + 1
@@ -1038,6 +1055,7 @@ class _Level:
         self.W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
         self.Lm = np.zeros((ny, nx, max(b, 1)))
         self.piv = np.zeros((ny, nx), dtype=np.int64)
+        self.ubw = np.zeros(ny, dtype=np.int64)  # upper bandwidth of each line's U (banded LU)
         self.rhs = np.zeros((ny, nx))
         self.e = np.zeros((ny, nx))
         self.res = np.zeros((ny, nx))
@@ -1069,7 +1087,7 @@ class _Multigrid:
         residuals then read those alone, until ``fine_changed``."""
         b = self.b
         L0 = self.levels[0]
-        (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv)
+        (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
         if ydiag:
             if L0.ym is None:
                 L0.ym = np.empty(L0.mask.shape)
@@ -1081,7 +1099,7 @@ class _Multigrid:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
             (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
-            (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv)
+            (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv, lc.ubw)
 
     def smooth_fine(self, rhs, e):
         """e = one zebra x-line Gauss-Seidel sweep of the fine level, from e = 0."""
@@ -1107,7 +1125,7 @@ class _Multigrid:
         if L.yd:
             k = _zebra_sweep_yd if L.par else _zebra_sweep_yd_s
             for c in order:
-                k(L.W, L.Lm, L.piv, L.ym, L.yp, self.b, rhs, e, c)
+                k(L.W, L.Lm, L.piv, L.ubw, L.ym, L.yp, self.b, rhs, e, c)
             return
         if self.b == 1:
             k = _zebra_sweep_tri if L.par else _zebra_sweep_tri_s
@@ -1116,7 +1134,7 @@ class _Multigrid:
             return
         k = _zebra_sweep if L.par else _zebra_sweep_s
         for c in order:
-            k(L.W, L.Lm, L.piv, L.Bm, L.Bp, self.b, rhs, e, c)
+            k(L.W, L.Lm, L.piv, L.ubw, L.Bm, L.Bp, self.b, rhs, e, c)
 
     def vcycle(self, l, rhs, e):
         L = self.levels[l]

@@ -765,20 +765,26 @@ def _dense(B0, Bm, Bp, b):
 
 @pytest.mark.parametrize("b", [1, 2])
 @pytest.mark.parametrize("serial", [False, True])
-def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial):
+@pytest.mark.parametrize("ycentre", [False, True])
+def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial, ycentre):
     # coarse line J = fine line 2J, linear interpolation in y, no correction on fixed fine
     # nodes: the banded coarse operator equals P^T A P densely built; a coarse node left with
-    # no coupling is fixed (identity row)
+    # no coupling is fixed (identity row).  ycentre: the y-couplings hold their centre entries
+    # only (the fine level as _assemble writes it) and only those products are taken
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(17 + b)
     ny, nx, nb = 9, 10, 2 * b + 1
     B0, Bm, Bp = (rng.uniform(-1.0, 1.0, (ny, nx, nb)) for _ in range(3))
+    if ycentre:
+        off = [k for k in range(nb) if k != b]
+        Bm[:, :, off] = 0.0
+        Bp[:, :, off] = 0.0
     mask = (rng.uniform(size=(ny, nx)) > 0.35).astype(float)
     mask[:, 3] = 0.0  # a column fixed on every line: its coarse nodes keep no coupling
     nyc = (ny - 1) // 2 + 1
     C0, Cm, Cp = (np.zeros((nyc, nx, nb)) for _ in range(3))
     maskc = np.zeros((nyc, nx))
-    (R._galerkin_s if serial else R._galerkin)(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc)
+    (R._galerkin_s if serial else R._galerkin)(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre)
     P = np.zeros((ny * nx, nyc * nx))
     for j in range(ny):
         for i in range(nx):

@@ -342,11 +342,22 @@ def _gal_acc(C, Bs, mj, mjp, ww, nx, b):
                 C[i, k] += Bs[i, k] * mi * mjp[col]
 
 
+@njit(cache=True)
+def _gal_acc_centre(C, Bs, mj, mjp, ww, nx, b):
+    """_gal_acc for a coupling Bs with its centre entry only (the others exact zeros)."""
+    for i in range(nx):
+        mi = mj[i] * ww
+        if mi != 0.0:
+            C[i, b] += Bs[i, b] * mi * mjp[i]
+
+
 @njit(cache=True, parallel=True)
-def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
+def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
     """Coarse operator R A P for linear interpolation in y (coarse line J = fine line 2J),
     P weighted by the fine mask (fixed fine nodes receive no correction); a coarse node with
-    no coupling left is fixed (identity row, maskc = 0)."""
+    no coupling left is fixed (identity row, maskc = 0).  ``ycentre``: Bm and Bp hold their
+    centre entries only (the fine level as _assemble writes it), whose products alone are
+    then taken (the same coarse operator: 2/3 of the fine level's products are with them)."""
     nyf, nx, nb = B0.shape
     nyc = C0.shape[0]
     for J in prange(nyc):
@@ -376,7 +387,10 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc):
                     if Jp >= nyc or dJ < -1 or dJ > 1:
                         continue
                     Ct = C0[J] if dJ == 0 else (Cm[J] if dJ < 0 else Cp[J])
-                    _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
+                    if ycentre and dj != 0:
+                        _gal_acc_centre(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
+                    else:
+                        _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
         for i in range(nx):
             if C0[J, i, b] == 0.0:
                 for k in range(nb):
@@ -1098,7 +1112,8 @@ class _Multigrid:
         if not coarse:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
-            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask)
+            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask,
+                                                   lf is L0 and bool(ydiag))
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv, lc.ubw)
 
     def smooth_fine(self, rhs, e):

@@ -335,10 +335,9 @@ def execute(plan) -> int:
                 reason = f"{what} exited with code {code} during the run" + _tail(logs, name)
                 rc = 1
                 break
-            if args.timeout and time.monotonic() - t_start > args.timeout:
+            if args.timeout and now - t_start > args.timeout:
                 reason, rc = f"--timeout: {args.timeout:g} s elapsed", 1
                 break
-            now = time.monotonic()
             if not args.quiet and (now - last_print > (0.2 if tty else 5.0)):
                 last_print = now
                 _progress(prog, plan["nsteps"], tty)

@@ -1752,12 +1752,13 @@ def _offset_column(p, h, rho, eta, gp, F, mask, box, u, dx, dy, dtinv, fixed):
     hpert = hb + delta * mb
     rb = np.ascontiguousarray(rho[:, s0:s1])
     ny, w = hb.shape
+    par = ny * w >= _PAR_MIN_NODES  # (a region may span the whole film)
     Axp = np.empty((ny, w - 1))
     Ayp = np.empty((ny - 1, w))
-    _faces_s(rb, hpert, np.ascontiguousarray(eta[:, s0:s1]), Axp, Ayp)
+    (_faces if par else _faces_s)(rb, hpert, np.ascontiguousarray(eta[:, s0:s1]), Axp, Ayp)
     Fb = np.empty((ny, w))
-    _residual_s(np.ascontiguousarray(p[:, s0:s1]), rb * hpert, np.ascontiguousarray(gp[:, s0:s1]), Axp, Ayp,
-                u, dx, dy, dtinv, Fb)
+    (_residual if par else _residual_s)(np.ascontiguousarray(p[:, s0:s1]), rb * hpert,
+                                        np.ascontiguousarray(gp[:, s0:s1]), Axp, Ayp, u, dx, dy, dtinv, Fb)
     sk = np.zeros(F.shape)
     sk[:, a:b] = (Fb[:, a - s0:b - s0] - F[:, a:b]) / delta
     sk[fixed] = 0.0

@@ -7,8 +7,8 @@ velocity -0.95 m/s (piston sliding down at 1.9 m/s after TDC).  The eccentric of
 solved once per mesh (floating region over the whole film) for the maximum-combustion side
 load of 6 kN; then the timed solves are "next time step" problems: the film is perturbed
 by +-20 nm of eccentricity and solved from the previous pressure (warm start), taking the
-previous solve's two-level preconditioner hint (``ReynoldsResult.next_coarse_elastic``) as the
-co-simulation's side solver does (core/contact.py).
+previous solve's two-level preconditioner through one ``CoarseElasticCache`` (its hint and
+factorised coarse system) as the co-simulation's side solver does (core/contact.py).
 
 Cases: rigid iso-viscous; elastic (E' of Al/Al, 80.8 GPa) piezo-viscous + compressible
 (Roelands Z = 0.6, Dowson-Higginson).  The elastic case keeps the film position of the rigid 6 kN solution (its
@@ -25,7 +25,7 @@ Usage: python bench/solver.py [--quick] [--repeats N] [--mesh NXxNY ...] [--tol 
 (default 1e-5 for both, the solver's default; the shipped config runs at 1e-3 / 1e-2).
 Columns: wall and CPU ms (median), Newton iterations, linear iterations (multigrid V-cycles
 when rigid, GMRES iterations when elastic), success, load, minimum film, peak pressure,
-traced peak memory of one solve, naive reference ms, speed ratio, relative load difference.
+traced peak memory of one solve (plus the coarse factor the cache carries into it), naive reference ms, speed ratio, relative load difference.
 """
 
 from __future__ import annotations
@@ -48,7 +48,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from pistontribo_ros.core.config import ElasticParams  # noqa: E402
 from pistontribo_ros.core.elastic import ElasticInfluence, deflection_direct, patch_kernel  # noqa: E402
 from pistontribo_ros.core.lubricant import Lubricant  # noqa: E402
+from pistontribo_ros.core import reynolds as _reynolds  # noqa: E402
 from pistontribo_ros.core.reynolds import FloatingRegion, solve_reynolds  # noqa: E402
+
+# (getattr: bench/ab.py runs this script against revisions without the cache, or without the hint too)
+_Cache = getattr(_reynolds, "CoarseElasticCache", None)
 
 MESHES = [(225, 23), (450, 45), (900, 90), (1800, 180)]
 LX, RP, C, RX, U = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
@@ -181,14 +185,17 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
         if not first.success:
             print(f"  elastic set-up failed: {first.message}")
         p_prev = first.p_Pa
+        del first  # (the set-up's result holds nothing the timed solves need)
     sgn = [1.0]
     last = [None]
+    cache = None if _Cache is None else _Cache()
 
     def step():
         sgn[0] = -sgn[0]
         h = hbase + sgn[0] * 20e-9 * np.cos(y / RP)[None, :]
-        # (getattr: bench/ab.py runs this script against revisions without the hint too)
-        hint = None if last[0] is None else getattr(last[0], "next_coarse_elastic", None)
+        hint = cache
+        if cache is None:
+            hint = None if last[0] is None else getattr(last[0], "next_coarse_elastic", None)
         last[0] = solve_reynolds(h, dx, dy, U, lub, elastic=el, p_init_Pa=p_prev, tol=tol, residual_tol=residual_tol,
                                  coarse_elastic=hint)
         return last[0]
@@ -197,7 +204,9 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
     wall, cpu, res = timed(step, repeats)
     tracemalloc.start()
     step()
-    peak = tracemalloc.get_traced_memory()[1]
+    # (plus what the cache carries from solve to solve: the coarse factor is allocated by an
+    # earlier solve, outside the traced one)
+    peak = tracemalloc.get_traced_memory()[1] + (0 if cache is None else cache.nbytes)
     tracemalloc.stop()
     out = dict(wall=wall, cpu=cpu, nit=res.nit, lin=res.nit_linear, ok=res.success, load=res.load_N, peak=peak,
                hmin=res.min_film_m, pmax=float(res.p_Pa.max()))

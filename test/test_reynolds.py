@@ -1126,3 +1126,64 @@ def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conforma
     assert hinted.success and hinted.nit_linear < runs[None].nit_linear
     with pytest.raises(SolverInputError, match="coarse_elastic"):
         solve_reynolds(h2, dx, dy, u, lub, elastic=el, coarse_elastic="yes")
+
+
+def test_coarse_elastic_cache_carries_the_factor_to_the_next_solve(conformal_skirt):
+    # A CoarseElasticCache passed to a series of warm-started solves: the first (adaptive, as
+    # the cache starts) hints two-level for the next and leaves its factorised coarse system in
+    # the cache; the next takes it instead of building its own - the same solution as with its
+    # own (both to tol 1e-5, 40 nm apart in eccentricity) in as many GMRES iterations
+    # (measured 16 with either, in 4 Newton iterations).  Not taken on another influence, at
+    # another entraining velocity, 1/dt or EIN radius, or once the free set has moved: then the
+    # solve builds its own (and converges as well).
+    from pistontribo_ros.core.reynolds import CoarseElasticCache, _CoarseFactor
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    cache = CoarseElasticCache()
+    first = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=cache)
+    assert first.success and first.coarse_elastic_used and not first.coarse_elastic_reused
+    assert cache.hint is True and cache.has_factor and cache.nbytes > 0
+    fac = cache._factor
+    ny = h2.shape[1]
+    y = np.arange(ny) - 0.5 * (ny - 1)
+    h3 = h2 - 40e-9 * np.cos(math.pi * y / (ny - 1))[None, :]  # the opposite perturbation
+    own = solve_reynolds(h3, dx, dy, u, lub, elastic=el, p_init_Pa=first.p_Pa, coarse_elastic=True)
+    reused = solve_reynolds(h3, dx, dy, u, lub, elastic=el, p_init_Pa=first.p_Pa, coarse_elastic=cache)
+    assert own.success and reused.success
+    assert reused.coarse_elastic_reused and not own.coarse_elastic_reused
+    assert np.max(np.abs(reused.p_Pa - own.p_Pa)) <= 5e-5 * float(own.p_Pa.max())
+    assert reused.nit_linear <= own.nit_linear + 2
+    assert cache._factor.lu is fac.lu  # no rebuild was needed: the same factor goes on
+
+    def with_factor(factor, **kw):
+        c = CoarseElasticCache()
+        c.hint, c._factor = True, factor
+        kw.setdefault("elastic", el)
+        rr = solve_reynolds(h3, dx, dy, kw.pop("u_m_s", u), lub, p_init_Pa=first.p_Pa, coarse_elastic=c, **kw)
+        assert rr.success and rr.coarse_elastic_used
+        return rr, c
+
+    for kw in (dict(u_m_s=1.1 * u), dict(elastic=ElasticInfluence(*h3.shape, dx, dy, 8.08e10)),
+               dict(h_prev_m=h2, dt_s=1e-4), dict(ein_radius=1)):
+        rr, c = with_factor(fac, **kw)
+        assert not rr.coarse_elastic_reused and c._factor is not fac, kw
+    # within 5 % of the velocity it is taken
+    rr, c = with_factor(fac, u_m_s=1.03 * u)
+    assert rr.coarse_elastic_reused
+    # the free set it was built on with 2 % of the nodes flipped: not taken
+    moved = _CoarseFactor.__new__(_CoarseFactor)
+    for name in _CoarseFactor.__slots__:
+        setattr(moved, name, getattr(fac, name))
+    moved.free0 = fac.free0.copy()
+    flat = moved.free0.reshape(-1)
+    k = int(0.02 * flat.size) + 1
+    flat[:k] = 1.0 - flat[:k]
+    rr, c = with_factor(moved)
+    assert not rr.coarse_elastic_reused
+    # an interrupted solve leaves the cache as it was; clear() empties it
+    c = CoarseElasticCache()
+    c.hint, c._factor = True, fac
+    rr = solve_reynolds(h3, dx, dy, u, lub, elastic=el, p_init_Pa=first.p_Pa, coarse_elastic=c,
+                        callback=lambda *a: True)
+    assert rr.interrupted and c._factor is fac and c.hint is True
+    c.clear()
+    assert c.hint is None and not c.has_factor and c.nbytes == 0

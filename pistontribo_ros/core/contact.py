@@ -71,7 +71,7 @@ from .config import Config
 from .elastic import ElasticInfluence
 from .errors import SolveInterrupted, SolverInputError
 from .lubricant import Lubricant
-from .reynolds import FloatingRegion, solve_reynolds
+from .reynolds import CoarseElasticCache, FloatingRegion, solve_reynolds
 from .state import PistonState, SideReaction, side_sign
 
 CONTACTS = ("skirt", "oil_ring", "compression_ring")
@@ -150,7 +150,7 @@ class PistonContact:
                       * cfg.elastic.reduced_modulus_Pa)
         self._build_geometry()
         self._p_prev_solve = None  # warm start (last solve)
-        self._coarse_next = None  # its two-level GMRES preconditioner hint (ReynoldsResult.next_coarse_elastic)
+        self._coarse = CoarseElasticCache()  # its two-level GMRES preconditioner, solve to solve
         self._offsets = [2e-6, 2e-6]
         self._committed = None  # (h, rho, time) of the last converged step
         self._last = None
@@ -240,12 +240,11 @@ class PistonContact:
                              ein_radius=sp.ein_radius,
                              ambient_Pa=sp.ambient_pressure_Pa, ambient_mask=self.vent,
                              callback=None if self.should_stop is None else (lambda *_: self.should_stop()),
-                             coarse_elastic=self._coarse_next, **kw)
+                             coarse_elastic=self._coarse, **kw)
         if res.interrupted:
             # nothing of the unfinished solve is kept: the warm start stays the last full solve
             raise SolveInterrupted(f"{self.side} side: solve stopped on request after {res.nit} Newton iterations")
         self._p_prev_solve = res.p_Pa
-        self._coarse_next = res.next_coarse_elastic
         self._offsets = [float(o) for o in res.offsets_m]
         out = self._reduce(state, res, time.perf_counter() - t0, gap)
         self._last = (res.h_m, res.rho)
@@ -261,7 +260,7 @@ class PistonContact:
         self._committed = None
         self._last = None
         self._p_prev_solve = None
-        self._coarse_next = None
+        self._coarse.clear()
 
     # ---------------------------------------------------------------- reductions
     def asperity_pressure(self, gap_m: np.ndarray) -> np.ndarray:

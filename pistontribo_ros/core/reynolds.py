@@ -36,13 +36,15 @@ ambient_mask=None, callback=None, coarse_elastic=None)
 * ``coarse_elastic``: the two-level GMRES preconditioner of elastic solves (a dense coarse
   system of the far-field deflection, see ``_CoarseElastic``): ``None`` (default) switches it on
   for the rest of a solve inside the first GMRES solve that reaches 6 iterations; ``True`` /
-  ``False`` force it on / off.  A warm-started series of solves passes the last result's
-  ``next_coarse_elastic`` (as the co-simulation does).  Rigid solves ignore it.
+  ``False`` force it on / off.  A warm-started series of solves passes one
+  :class:`CoarseElasticCache` to every solve (as the co-simulation does): each solve then takes
+  the mode the last one hinted (``next_coarse_elastic``) and starts from its factorised coarse
+  system while that fits.  Rigid solves ignore it.
 
 Returns one frozen :class:`ReynoldsResult` (fields: success, interrupted, message, nit, p_Pa, h_m,
 deflection_m, rho, eta, offsets_m, load_N, region_loads_N, residual, pressure_change,
-min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s, nit_linear, history, coarse_elastic_used;
-property next_coarse_elastic).  ``shear_stress_liner(result,
+min_film_m, cavitated_fraction, dx_m, dy_m, u_m_s, nit_linear, history, coarse_elastic_used,
+coarse_elastic_reused; property next_coarse_elastic).  ``shear_stress_liner(result,
 sliding_speed_m_s, dx_m)`` gives the liner shear stress field and ``friction_force_liner``
 its integral.
 
@@ -161,7 +163,7 @@ _OFFSET_OUTER_FORCING = 0.1  # outer iteration: the pressure is converged to thi
 _STEP_THETA = 0.9  # banded: largest fall of a free node's pressure excess over p_cav in one Newton step
 _MIRROR_SWEEP_AFTER = 5  # Newton iterations before the banded free-set predictor also sweeps mirrored
 _MG_KEEP = 1e-3  # active-set movement (fraction of the nodes) up to which the multigrid keeps its coarse levels
-__all__ = ["FloatingRegion", "ReynoldsResult", "solve_reynolds", "shear_stress_liner",
+__all__ = ["FloatingRegion", "ReynoldsResult", "CoarseElasticCache", "solve_reynolds", "shear_stress_liner",
            "friction_force_liner"]
 
 @njit(cache=True)
@@ -1300,6 +1302,10 @@ _COARSE_REBUILD = 6
 # did not change a single GMRES count), a cold 450x45 solve 6-10 % between its rebuilds (539
 # GMRES iterations with them, 660 without)
 _COARSE_MOVED = 0.01
+# A factor of an earlier solve (CoarseElasticCache) is reused at an entraining velocity and
+# 1/dt within this relative distance of its own (the trials of one co-simulation step share
+# both; the bench's warm solves too)
+_COARSE_REUSE_DU = 0.05
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
@@ -1382,6 +1388,66 @@ def _coarse_far(T, cy, cx, yc, xc, wa, phi, out):
                 for ib in range(nxc):
                     bb = jb * nxc + ib
                     out[a, bb] += wv * T[ty, cx + xc[ia] - xc[ib]] * phi[bb]
+
+
+class CoarseElasticCache:
+    """Carries the two-level GMRES preconditioner of elastic solves from one solve to the next
+    of a warm-started series: pass the same instance as ``coarse_elastic`` to each solve (as the
+    co-simulation's side solver does).  A solve given the cache takes the mode its last solve
+    hinted (``ReynoldsResult.next_coarse_elastic``: two-level from the first Newton system, or
+    adaptive) and, when on, starts from the last solve's factorised coarse system instead of
+    building and factorising its own (0.4-1.6 s at 1800x180: the probing of the EIN band and the
+    dense LU of ~3000 unknowns).  The factor is reused only on the same grid, influence and EIN
+    radius, at an entraining velocity and 1/dt within ``_COARSE_REUSE_DU`` of the ones it was
+    built at, and while at most ``_COARSE_MOVED`` of the nodes changed their free state since;
+    otherwise the solve builds its own.  A stale factor only slows GMRES (flexible GMRES takes
+    any preconditioner; the Newton step is the same operator's), and the solve's rebuild rule
+    replaces it as it would its own.  Holds one factor at a time (8 nc^2 bytes: 72 MB at
+    1800x180), and drops it before a solve builds its successor; ``clear()`` drops it.  An
+    interrupted solve leaves the hint as it was."""
+
+    def __init__(self):
+        self.hint = None  # the last solve's next_coarse_elastic (None: adaptive, True: on)
+        self._factor = None
+
+    @property
+    def has_factor(self) -> bool:
+        return self._factor is not None
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the arrays held (the factor's LU, pivots, hats and free set)."""
+        f = self._factor
+        return 0 if f is None else sum(a.nbytes for a in (*f.lu, f.Py, f.Px, f.free0))
+
+    def clear(self):
+        self.hint = None
+        self._factor = None
+
+
+class _CoarseFactor:
+    """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
+    :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
+
+    __slots__ = ("lu", "Py", "Px", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
+
+    def __init__(self, coarse):
+        op = coarse.op
+        self.lu, self.Py, self.Px = coarse.lu, coarse.Py, coarse.Px
+        self.nyc, self.nxc, self.free0 = coarse.nyc, coarse.nxc, coarse.free0
+        self.elastic = weakref.ref(op.elastic)
+        self.K, self.u, self.dtinv = op.K.copy(), float(op.u), float(op.dtinv)
+
+    def fits(self, op):
+        """True when this factor may precondition the Newton operator ``op`` (see class doc)."""
+        if self.elastic() is not op.elastic or self.free0.shape != op.mask.shape:
+            return False
+        if self.K.shape != op.K.shape or not np.array_equal(self.K, op.K):
+            return False
+        for a, b in ((self.u, float(op.u)), (self.dtinv, float(op.dtinv))):
+            if abs(a - b) > _COARSE_REUSE_DU * max(abs(a), abs(b)):
+                return False
+        return True
 
 
 class _CoarseElastic:
@@ -1467,11 +1533,30 @@ class _CoarseElastic:
         Jc[dead, dead] = 1.0
         self.free0 = L0.mask.copy()  # the free set the coarse operator was built on
         if factor:
-            self.lu = lu_factor(Jc, check_finite=False)
+            self.lu = lu_factor(Jc, overwrite_a=True, check_finite=False)  # (Jc is not kept)
         else:  # (tests)
             self.Jc = Jc
         self.t = np.empty((ny, nx))
         self.e = np.empty((ny, nx))
+
+    @classmethod
+    def from_factor(cls, mg, op, factor):
+        """The two-level preconditioner of ``factor`` (a :class:`_CoarseFactor`) for the
+        multigrid ``mg`` and Newton operator ``op`` of this solve, or None if it does not fit."""
+        if not factor.fits(op):
+            return None
+        self = cls.__new__(cls)
+        self.mg, self.op = mg, op
+        self.Py, self.Px, self.nyc, self.nxc = factor.Py, factor.Px, factor.nyc, factor.nxc
+        self.free = mg.fine.mask
+        self.free0 = factor.free0
+        if self.moved() > _COARSE_MOVED:
+            return None
+        self.lu = factor.lu
+        ny, nx = self.free.shape
+        self.t = np.empty((ny, nx))
+        self.e = np.empty((ny, nx))
+        return self
 
     def moved(self):
         """Fraction of the nodes whose free state changed since the coarse operator was built."""
@@ -1633,7 +1718,9 @@ class ReynoldsResult:
     when a GMRES solve used the two-level preconditioner, and ``next_coarse_elastic`` is the
     ``coarse_elastic`` argument a warm-started solve of a similar state should take: ``True``
     (two-level from its first Newton system) where this solve needed it and still took two or
-    more GMRES iterations per Newton iteration with it, else ``None`` (adaptive).
+    more GMRES iterations per Newton iteration with it, else ``None`` (adaptive);
+    ``coarse_elastic_reused`` when the solve started from the factorised coarse system of the
+    last solve of its :class:`CoarseElasticCache`.
     """
 
     success: bool
@@ -1658,6 +1745,7 @@ class ReynoldsResult:
     history: tuple = field(default=(), repr=False)
     interrupted: bool = False
     coarse_elastic_used: bool = False
+    coarse_elastic_reused: bool = False
 
     @property
     def next_coarse_elastic(self):
@@ -1857,8 +1945,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         raise SolverInputError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
     if isinstance(ein_radius, bool) or not isinstance(ein_radius, (int, np.integer)) or ein_radius < 0:
         raise SolverInputError(f"ein_radius: must be an integer >= 0, got {ein_radius!r}")
-    if coarse_elastic is not None and not isinstance(coarse_elastic, (bool, np.bool_)):
-        raise SolverInputError(f"coarse_elastic: must be None (adaptive), True or False, got {coarse_elastic!r}")
+    if coarse_elastic is not None and not isinstance(coarse_elastic, (bool, np.bool_, CoarseElasticCache)):
+        raise SolverInputError("coarse_elastic: must be None (adaptive), True, False or a CoarseElasticCache, "
+                               f"got {type(coarse_elastic).__name__}")
     if callback is not None and not callable(callback):
         raise SolverInputError(f"callback: must be callable or None, got {type(callback).__name__}")
     amb = _finite_scalar("ambient_Pa", ambient_Pa)
@@ -1960,10 +2049,18 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     _couette_self_weights(nx, u, dx, wself)
     # two-level (coarse elastic) GMRES preconditioner: None = adaptive (switched on for the rest
     # of the solve after a GMRES solve of _COARSE_AFTER iterations), True / False forces it
-    coarse_mode = None if coarse_elastic is None else bool(coarse_elastic)
+    # (a CoarseElasticCache: its hint, and its factor while it fits - see CoarseElasticCache)
+    cache = coarse_elastic if isinstance(coarse_elastic, CoarseElasticCache) else None
+    if cache is not None:
+        coarse_mode = cache.hint
+        reuse = cache._factor if cache.hint else None
+    else:
+        coarse_mode = None if coarse_elastic is None else bool(coarse_elastic)
+        reuse = None
     coarse_on = bool(coarse_mode)
     coarse, coarse_stale = None, False
     coarse_used = False
+    coarse_reused = False
     ein_ratio = {}  # last GMRES residual ratio of the Newton system with each lumping weight
     nit_linear = 0
     if mg_cycles is None:
@@ -2217,7 +2314,15 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 # a cold 450x45 skirt solve, where it converges with either alone)
                 coarse = None
             elif coarse is None or coarse_stale:
-                coarse = _CoarseElastic(mg, op)
+                coarse = None  # (a stale LU is freed before its successor is built)
+                if reuse is not None:  # (tried once, at the first two-level GMRES solve)
+                    coarse = _CoarseElastic.from_factor(mg, op, reuse)
+                    coarse_reused = coarse is not None
+                    reuse = None
+                if coarse is None:
+                    if cache is not None:
+                        cache._factor = None  # (likewise the cache's)
+                    coarse = _CoarseElastic(mg, op)
                 coarse_stale = False
             else:
                 coarse.refresh(op)  # the factorised coarse operator of an earlier iterate
@@ -2362,7 +2467,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         message = "film thickness not positive"
     load = float(np.sum(p * area))
     cav = float(np.mean((p[1:-1, 1:-1] - pcav) <= 0.0))
-    return ReynoldsResult(
+    result = ReynoldsResult(
         success=bool(success), message=message, nit=int(nit),
         p_Pa=np.ascontiguousarray(p.T), h_m=np.ascontiguousarray(h.T),
         deflection_m=np.ascontiguousarray(w_t.T), rho=np.ascontiguousarray(rho.T),
@@ -2370,8 +2475,12 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
         dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),
-        interrupted=interrupted, coarse_elastic_used=coarse_used,
+        interrupted=interrupted, coarse_elastic_used=coarse_used, coarse_elastic_reused=coarse_reused,
     )
+    if cache is not None and not interrupted:
+        cache.hint = result.next_coarse_elastic
+        cache._factor = _CoarseFactor(coarse) if cache.hint and coarse is not None and hasattr(coarse, "lu") else None
+    return result
 
 
 def _check_result(result):

@@ -110,7 +110,10 @@ def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_nee
     # flat in its offset (46-77 N from 20 to 80 um): with the pressure converged to tol before
     # each outer step (5-12 Newton iterations), 5 outer steps fit under the cap and the solve
     # ends at a load error of 0.48; converged to a tenth of the load error, it converges.
+    # (GMRES solves of a single iteration, as before _GM_MIN_ITER: with two at least, the
+    # bordered Newton converges this state before the fallback - the next test.)
     monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", forcing)
+    monkeypatch.setattr(reynolds, "_GM_MIN_ITER", 1)
     cfg = Config()
     sol = SideSolver(cfg, "minor", _MESH)
     sol.contact.solve(_LEAD_IN_0)
@@ -124,3 +127,24 @@ def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_nee
     assert reynolds._OFFSET_OUTER_AFTER < res.nit < cfg.solver.max_iterations
     for load, reg in zip(res.region_loads_N, kw["floating"]):
         assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N
+
+
+@pytest.mark.parametrize("min_iter", [1, reynolds._GM_MIN_ITER])
+def test_two_gmres_iterations_at_least_converge_the_bordered_newton_before_the_fallback(captured, monkeypatch,
+                                                                                        min_iter):
+    # The same lead-in state: GMRES solves stopped after one iteration (a scaled preconditioned
+    # residual, which met the relative residual test while it missed the offsets' coupling)
+    # kept the loads off until the fallback (89 Newton iterations); with two at least, the
+    # bordered Newton converges it in 25.
+    monkeypatch.setattr(reynolds, "_GM_MIN_ITER", min_iter)
+    cfg = Config()
+    sol = SideSolver(cfg, "minor", _MESH)
+    sol.contact.solve(_LEAD_IN_0)
+    (_h, _dx, _dy, _u, _lub), kw, res = captured[-1]
+    assert res.success, res.message
+    for load, reg in zip(res.region_loads_N, kw["floating"]):
+        assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N
+    if min_iter == 1:
+        assert res.nit > reynolds._OFFSET_OUTER_AFTER
+    else:
+        assert res.nit < reynolds._OFFSET_OUTER_AFTER

@@ -62,7 +62,13 @@ def test_recorder_killed_leaves_a_readable_bag(ros_env, tmp_path):
         seen = sum(json.loads(line).values())
         if seen > 600:
             break
-    time.sleep(1.0)  # > chunk_flush_s: what was received is on disk
+    # what was received is on disk within chunk_flush_s; on a loaded machine the recorder may
+    # also lag behind the publisher (once: 42 messages on disk 1 s after 600 published), so
+    # the kill waits until more than 400 are on disk (at most 30 s)
+    deadline = time.monotonic() + 30.0
+    time.sleep(1.0)
+    while time.monotonic() < deadline and len(list(bagio.iter_messages(bag, state={}))) <= 400:
+        time.sleep(0.5)
     rec.send_signal(signal.SIGKILL)
     rec.communicate(timeout=10)
     pub.kill()

@@ -154,6 +154,17 @@ from .lubricant import Lubricant
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
 _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reynolds)
+# ... reached in no fewer GMRES iterations than this: one iteration is only a scaled
+# preconditioned residual, which can meet the residual test while it misses the smooth part of
+# the step (the bench's warm 1800x180 solve: its second Newton system stopped after 1
+# iteration, and the third Newton step then changed the pressure by 8.4e-4 after 1.05e-3) or
+# the floating offsets' coupling.  With 2: the bench's 1800x180 solves 5 / 25 -> 4 / 20 Newton /
+# GMRES iterations (coarse elastic on); the ring-pack solves from one cached 1800x180 warm-up
+# state 51 / 104 -> 46 / 103; the default run's first lead-in solves (225x23, cold) 68 -> 22 Newton
+# iterations (major side) and 89 -> 25 (minor), without the offsets' fallback; the default
+# window in-process 1701 -> 1600 Newton iterations in 704 -> 720 side solves.  (450x45 and 900x90
+# bench solves: 2 more GMRES iterations, the same Newton counts; 3: ring-pack 47 / 145.)
+_GM_MIN_ITER = 2
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -1656,7 +1667,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
         g[k + 1] = -sn[k] * g[k]
         g[k] = cs[k] * g[k]
         k_used = k + 1
-        if abs(g[k + 1]) <= rtol * bn or hn == 0.0:
+        if (abs(g[k + 1]) <= rtol * bn and k + 1 >= _GM_MIN_ITER) or hn == 0.0:
             break
         w *= 1.0 / hn
     if k_used == 0:
@@ -2066,7 +2077,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if mg_cycles is None:
         mg_cycles = 8 if linear else 2
     mg_rtol = 1e-4 if linear else 0.05
-    # GMRES to a relative residual of 3e-2 (at most 20 iterations): the EIN Newton converges
+    # GMRES to a relative residual of 3e-2 (at least _GM_MIN_ITER, at most 20 iterations): the EIN Newton converges
     # linearly, so tighter steps cost more GMRES than they save Newton iterations (warm bench
     # solves: 900x90 75 -> 47 GMRES iterations at 1e-3 -> 3e-2, 1800x180 108 -> 89, the same
     # Newton count)

@@ -2490,7 +2490,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     )
     if cache is not None and not interrupted:
         cache.hint = result.next_coarse_elastic
-        cache._factor = _CoarseFactor(coarse) if cache.hint and coarse is not None and hasattr(coarse, "lu") else None
+        cache._factor = _CoarseFactor(coarse) if cache.hint and coarse is not None else None
     return result
 
 

@@ -158,8 +158,9 @@ _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reyn
 # preconditioned residual, which can meet the residual test while it misses the smooth part of
 # the step (the bench's warm 1800x180 solve: its second Newton system stopped after 1
 # iteration, and the third Newton step then changed the pressure by 8.4e-4 after 1.05e-3) or
-# the floating offsets' coupling.  With 2: the bench's 1800x180 solves 5 / 25 -> 4 / 20 Newton /
-# GMRES iterations (coarse elastic on); the ring-pack solves from one cached 1800x180 warm-up
+# the floating offsets' coupling.  With 2: bench-like 1800x180 solves (two-level forced on, from
+# one cached start state) 5 / 25 -> 4 / 20 Newton / GMRES iterations (bench/solver.py's own case,
+# its coarse factor carried between solves, stays at 5 / 27); the ring-pack solves from one cached 1800x180 warm-up
 # state 51 / 104 -> 46 / 103; the default run's first lead-in solves (225x23, cold) 68 -> 22 Newton
 # iterations (major side) and 89 -> 25 (minor), without the offsets' fallback; the default
 # window in-process 1701 -> 1600 Newton iterations in 704 -> 720 side solves.  (450x45 and 900x90
@@ -2196,6 +2197,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # default run's minor side (-84 deg, 225x23, cold) hit the 100-iteration cap after 5
         # outer steps at a load error of 0.48; with 0.1 it converges in 89 (0.03: the cap at a
         # load error of 0.026; 0.3: 94), and test_floating_outer's solve in 68 instead of 71.
+        # (Measured with single-iteration GMRES solves; since _GM_MIN_ITER that lead-in solve
+        # converges in 25 before the fallback, test_floating_outer's in 69 through it.)
         if outer and res_norm <= rtol_res and pchange <= max(tol, _OFFSET_OUTER_FORCING * load_err):
             nit += 1
             hks = [_region_min_film(m, interior, h_raw) for m in masks]

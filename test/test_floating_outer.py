@@ -103,6 +103,18 @@ _LEAD_IN_0 = PistonState(time_s=-2.2222222222222088e-4, crank_angle_rad=-1.46607
                          gas_pressure_Pa=200347.48221476554)
 
 
+def _solve_lead_in_0(captured):
+    """Solve _LEAD_IN_0 on the minor side: (config, the solve's keyword arguments, its result)."""
+    cfg = Config()
+    SideSolver(cfg, "minor", _MESH).contact.solve(_LEAD_IN_0)
+    _args, kw, res = captured[-1]
+    return cfg, kw, res
+
+
+def _load_errors(res, kw):
+    return [abs(ld - reg.target_load_N) / reg.target_load_N for ld, reg in zip(res.region_loads_N, kw["floating"])]
+
+
 @pytest.mark.parametrize("forcing", [0.0, reynolds._OFFSET_OUTER_FORCING])
 def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_need(captured, monkeypatch, forcing):
     # Both rings' loads are far off (oil-control ring 121 N against 239 N, compression ring
@@ -114,19 +126,14 @@ def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_nee
     # bordered Newton converges this state before the fallback - the next test.)
     monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", forcing)
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", 1)
-    cfg = Config()
-    sol = SideSolver(cfg, "minor", _MESH)
-    sol.contact.solve(_LEAD_IN_0)
-    (_h, _dx, _dy, _u, _lub), kw, res = captured[-1]
+    cfg, kw, res = _solve_lead_in_0(captured)
     if forcing == 0.0:
         assert not res.success and res.nit == cfg.solver.max_iterations
-        assert max(abs(ld - reg.target_load_N) / reg.target_load_N
-                   for ld, reg in zip(res.region_loads_N, kw["floating"])) > 0.1
+        assert max(_load_errors(res, kw)) > 0.1
         return
     assert res.success, res.message
     assert reynolds._OFFSET_OUTER_AFTER < res.nit < cfg.solver.max_iterations
-    for load, reg in zip(res.region_loads_N, kw["floating"]):
-        assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N
+    assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
 
 
 @pytest.mark.parametrize("min_iter", [1, reynolds._GM_MIN_ITER])
@@ -137,13 +144,9 @@ def test_two_gmres_iterations_at_least_converge_the_bordered_newton_before_the_f
     # kept the loads off until the fallback (89 Newton iterations); with two at least, the
     # bordered Newton converges it in 25.
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", min_iter)
-    cfg = Config()
-    sol = SideSolver(cfg, "minor", _MESH)
-    sol.contact.solve(_LEAD_IN_0)
-    (_h, _dx, _dy, _u, _lub), kw, res = captured[-1]
+    cfg, kw, res = _solve_lead_in_0(captured)
     assert res.success, res.message
-    for load, reg in zip(res.region_loads_N, kw["floating"]):
-        assert abs(load - reg.target_load_N) <= cfg.solver.residual_tol * reg.target_load_N
+    assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
     if min_iter == 1:
         assert res.nit > reynolds._OFFSET_OUTER_AFTER
     else:

@@ -201,6 +201,26 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
 
 
+def test_rigid_solve_runs_its_small_levels_in_parallel_with_the_serial_numbers(monkeypatch):
+    """The skirt-like film at 225x23 (5175 nodes) is above _PAR_MIN_NODES_RIGID: a rigid solve
+    takes the parallel kernels on its fine level, and gives bit for bit the numbers of the
+    serial twins (the threshold raised past the grid)."""
+    from pistontribo_ros.core import reynolds as R
+    h, dx, dy, _ = _skirt_film()
+    assert R._PAR_MIN_NODES_RIGID <= h.size < R._PAR_MIN_NODES
+    monkeypatch.setattr(R, "_WS", type(R._WS)())  # a fresh multigrid workspace per run
+    par = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
+    levels = next(iter(R._WS.cache.values())).levels
+    assert levels[0].par and not levels[-1].par
+    monkeypatch.setattr(R, "_WS", type(R._WS)())
+    monkeypatch.setattr(R, "_PAR_MIN_NODES_RIGID", 10 ** 9)
+    ser = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
+    assert not any(L.par for L in next(iter(R._WS.cache.values())).levels)
+    assert par.success and ser.success
+    assert (par.nit, par.nit_linear) == (ser.nit, ser.nit_linear)
+    assert np.array_equal(par.p_Pa, ser.p_Pa)
+
+
 # ----------------------------------------------------------------------------- EHL
 
 @pytest.fixture(scope="module")

@@ -1024,6 +1024,15 @@ def _line_conv(v, K, r, out):
 # Serial twins of the parallel kernels for small levels: a parallel region costs a thread
 # hand-off, which dominates on coarse levels (and on a loaded machine).
 _PAR_MIN_NODES = 60_000
+# Rigid solves (no FFT deflection nor GMRES between the kernels) gain from parallel kernels down
+# to a few thousand nodes: a V-cycle of the warm bench solve takes 17.5 ms at 1800x180 with the
+# levels of 23 lines and fewer serial, 14.9 ms with all 7 levels parallel (450x45: 1.7 -> 1.0 ms,
+# 900x90: 6.5 -> 3.9 ms; 2 threads; with NUMBA_NUM_THREADS=1, as the co-simulation's side
+# processes run, either twin takes the same time).  Elastic solves keep _PAR_MIN_NODES: with it
+# at 4000, bench/solver.py's cold 450x45 elastic solve took 9.0-9.4 s instead of 6.0-6.6 s, every
+# kernel slower (prolong 0.26 ms a call instead of 0.01), with OMP_WAIT_POLICY passive or active
+# and with single-threaded FFTs alike.  Same arithmetic either way (the twins share one source).
+_PAR_MIN_NODES_RIGID = 4_000
 
 
 def _serial_twin(kernel):
@@ -1070,10 +1079,10 @@ class _Level:
     __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
                  "yd")
 
-    def __init__(self, ny, nx, b):
+    def __init__(self, ny, nx, b, par_min=None):
         nb = 2 * b + 1
         self.ny = ny
-        self.par = ny * nx >= _PAR_MIN_NODES
+        self.par = ny * nx >= (_PAR_MIN_NODES if par_min is None else par_min)
         self.B0 = np.zeros((ny, nx, nb))
         self.Bm = np.zeros((ny, nx, nb))
         self.Bp = np.zeros((ny, nx, nb))
@@ -1095,13 +1104,13 @@ class _Level:
 class _Multigrid:
     """y-semicoarsening Galerkin multigrid with zebra x-line Gauss-Seidel (private)."""
 
-    def __init__(self, ny, nx, b, min_lines=3):
+    def __init__(self, ny, nx, b, min_lines=3, par_min=None):
         self.b = b
-        self.levels = [_Level(ny, nx, b)]
+        self.levels = [_Level(ny, nx, b, par_min)]
         n = ny
         while n > min_lines:
             n = (n - 1) // 2 + 1
-            self.levels.append(_Level(n, nx, b))
+            self.levels.append(_Level(n, nx, b, par_min))
 
     @property
     def fine(self):
@@ -1684,15 +1693,17 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
 _WS = threading.local()
 
 
-def _workspace(ny, nx, b):
-    """Multigrid work arrays, kept per thread for the last few grid shapes."""
+def _workspace(ny, nx, b, par_min=None):
+    """Multigrid work arrays, kept per thread for the last few grid shapes (and thresholds
+    of the parallel kernels, see _PAR_MIN_NODES)."""
     cache = getattr(_WS, "cache", None)
     if cache is None:
         cache = _WS.cache = {}
-    key = (ny, nx, b)
+    par_min = _PAR_MIN_NODES if par_min is None else par_min
+    key = (ny, nx, b, par_min)
     mg = cache.pop(key, None)
     if mg is None:
-        mg = _Multigrid(ny, nx, b)
+        mg = _Multigrid(ny, nx, b, par_min=par_min)
     cache[key] = mg
     while len(cache) > 3:
         cache.pop(next(iter(cache)))
@@ -2020,8 +2031,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if dtinv:
         hp_t = np.ascontiguousarray(h_prev.T)
         gp_fixed = None if rho_prev is None else np.ascontiguousarray((rho_prev * h_prev).T)
-    mg = _workspace(ny, nx, b)
-    par = nx * ny >= _PAR_MIN_NODES
+    par_min = _PAR_MIN_NODES_RIGID if rigid else _PAR_MIN_NODES
+    mg = _workspace(ny, nx, b, par_min)
+    par = nx * ny >= par_min
     k_faces = _faces if par else _faces_s
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s

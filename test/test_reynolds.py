@@ -201,24 +201,64 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
 
 
-def test_rigid_solve_runs_its_small_levels_in_parallel_with_the_serial_numbers(monkeypatch):
-    """The skirt-like film at 225x23 (5175 nodes) is above _PAR_MIN_NODES_RIGID: a rigid solve
-    takes the parallel kernels on its fine level, and gives bit for bit the numbers of the
-    serial twins (the threshold raised past the grid)."""
+@pytest.mark.parametrize("elastic", [False, True])
+def test_solve_runs_its_levels_in_parallel_with_the_serial_numbers(monkeypatch, elastic):
+    """The skirt-like film at 225x23 (5175 nodes) is above _PAR_MIN_NODES: a solve takes the
+    parallel kernels on its fine level and gives bit for bit the numbers of the serial twins
+    (the threshold raised past the grid)."""
     from pistontribo_ros.core import reynolds as R
     h, dx, dy, _ = _skirt_film()
-    assert R._PAR_MIN_NODES_RIGID <= h.size < R._PAR_MIN_NODES
-    monkeypatch.setattr(R, "_WS", type(R._WS)())  # a fresh multigrid workspace per run
-    par = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
-    levels = next(iter(R._WS.cache.values())).levels
-    assert levels[0].par and not levels[-1].par
-    monkeypatch.setattr(R, "_WS", type(R._WS)())
-    monkeypatch.setattr(R, "_PAR_MIN_NODES_RIGID", 10 ** 9)
-    ser = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
-    assert not any(L.par for L in next(iter(R._WS.cache.values())).levels)
+    assert R._PAR_MIN_NODES <= h.size
+    el = ElasticInfluence(*h.shape, dx, dy, 80.8e9) if elastic else None
+    kw = dict(elastic=el, tol=1e-7, residual_tol=1e-7)
+
+    def solve():
+        monkeypatch.setattr(R, "_WS", type(R._WS)())  # a fresh multigrid workspace
+        res = solve_reynolds(h, dx, dy, -0.95, ISO, **kw)
+        return res, [L.par for L in next(iter(R._WS.cache.values())).levels]
+
+    par, flags = solve()
+    assert flags[0] and not flags[-1]
+    monkeypatch.setattr(R, "_PAR_MIN_NODES", 10 ** 9)
+    ser, flags = solve()
+    assert not any(flags)
     assert par.success and ser.success
     assert (par.nit, par.nit_linear) == (ser.nit, ser.nit_linear)
     assert np.array_equal(par.p_Pa, ser.p_Pa)
+
+
+def test_solve_runs_blas_at_one_thread_and_restores_it():
+    """BLAS at one thread during a solve (see reynolds._one_blas_thread), the dense LU of the
+    coarse elastic system at the process's count, and the count restored after the solve, after
+    a failing one and after nested solves."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from pistontribo_ros.core import reynolds as R
+
+    def blas_threads():
+        return {i["filepath"]: i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
+
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        assert before and set(before.values()) == {2}
+        seen = []
+        h, dx, dy, _ = _skirt_film(60, 8)
+        res = solve_reynolds(h, dx, dy, -0.95, ISO, callback=lambda *a: seen.append(blas_threads()))
+        assert res.success and seen and all(set(t.values()) == {1} for t in seen)
+
+        def lu_threads():
+            with R._all_blas_threads():
+                full = blas_threads()
+            return full, blas_threads()
+
+        full, after = R._one_blas_thread(lu_threads)()
+        assert set(full.values()) == {2} and set(after.values()) == {1}
+        inner = R._one_blas_thread(lambda: (blas_threads(), solve_reynolds(h, dx, dy, -0.95, ISO))[0])
+        outer = R._one_blas_thread(lambda: (inner(), blas_threads()))
+        a, b = outer()
+        assert set(a.values()) == {1} and set(b.values()) == {1}  # the inner exit kept the limit
+        with pytest.raises(SolverInputError):
+            solve_reynolds(h, dx, -1.0, -0.95, ISO)
+        assert blas_threads() == before
 
 
 # ----------------------------------------------------------------------------- EHL
@@ -1119,6 +1159,26 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     made.clear()
     R._fgmres(mg, rhs, x2, op, 1e-9, 80, None, None, make, n0 + 1)  # converged before: never built
     assert not made
+
+
+def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, conformal_skirt):
+    """The two-level solve's dense LU keeps the BLAS threads the process had (the rest of the
+    solve runs at one, see reynolds._one_blas_thread)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    seen = []
+
+    def lu(*a, **k):
+        seen.append({i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"})
+        return lu_factor(*a, **k)
+
+    lu_factor = R.lu_factor
+    monkeypatch.setattr(R, "lu_factor", lu)
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        rr = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+    assert rr.success and rr.coarse_elastic_used
+    assert seen and all(t == {2} for t in seen)
 
 
 def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conformal_skirt):

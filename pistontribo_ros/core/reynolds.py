@@ -137,6 +137,8 @@ local minimum above its target, which the bordered Newton circles until the iter
 from __future__ import annotations
 
 import math
+import contextlib
+import functools
 import threading
 import types
 import weakref
@@ -150,6 +152,62 @@ from scipy.linalg import lu_factor, lu_solve
 from .elastic import ElasticInfluence
 from .errors import SolverInputError
 from .lubricant import Lubricant
+
+# ----------------------------------------------------------------- BLAS threads during a solve
+# The solve's BLAS calls (GMRES dot products and Gram-Schmidt on node vectors, the coarse
+# system's LU solves) are short and sit between numba's parallel kernels: OpenBLAS's own threads,
+# still spinning after a call, took the cores from numba's (2 cores, the threading layer omp).
+# With BLAS at one thread, bench/solver.py's cold 450x45 elastic solve takes 4.3-4.6 s instead of
+# 5.9-6.4 s (parallel kernels from 4000 nodes), the warm 1800x180 one 4.6-4.8 s instead of 5.5 s.
+# The dense LU of the coarse elastic system keeps every thread (3000 unknowns: 0.73-0.85 s on 2
+# threads, 1.2 s on 1).  Process-wide (OpenBLAS has one thread count), so nested and concurrent
+# solves share one limit, set by the first to enter and restored by the last to leave.
+_BLAS = {"ctl": None, "depth": 0, "limiter": None, "threads": None}
+_BLAS_LOCK = threading.Lock()
+
+
+def _blas_controller():
+    """threadpoolctl's controller of the loaded BLAS libraries (None without threadpoolctl: the
+    solves then run with the libraries' own thread counts, only slower)."""
+    if _BLAS["ctl"] is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # pragma: no cover - a dependency (setup.py); speed only
+            _BLAS["ctl"] = False
+        else:
+            ctl = ThreadpoolController()
+            _BLAS["ctl"] = ctl
+            _BLAS["threads"] = max([i["num_threads"] for i in ctl.info() if i["user_api"] == "blas"], default=1)
+    return _BLAS["ctl"] or None
+
+
+def _one_blas_thread(fn):
+    """Decorator: BLAS at one thread while ``fn`` runs (see above)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _BLAS_LOCK:
+            ctl = _blas_controller()
+            if ctl is not None and _BLAS["depth"] == 0:
+                _BLAS["limiter"] = ctl.limit(limits=1, user_api="blas")
+            _BLAS["depth"] += 1
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            with _BLAS_LOCK:
+                _BLAS["depth"] -= 1
+                if _BLAS["depth"] == 0 and _BLAS["limiter"] is not None:
+                    _BLAS["limiter"].restore_original_limits()
+                    _BLAS["limiter"] = None
+    return wrapper
+
+
+def _all_blas_threads():
+    """Context: the BLAS thread count the process started with (inside a solve's limit)."""
+    ctl = _blas_controller()
+    if ctl is None or _BLAS["threads"] is None:
+        return contextlib.nullcontext()
+    return ctl.limit(limits=_BLAS["threads"], user_api="blas")
+
 
 _EIN_FAR = 0.5  # weight of the lumped far field once the near-field-only EIN stagnates
 _EIN_NEWTON_STALL = 20  # Newton iterations after which the adaptive EIN settles on _EIN_FAR
@@ -1022,17 +1080,15 @@ def _line_conv(v, K, r, out):
 
 # ============================================================================ multigrid
 # Serial twins of the parallel kernels for small levels: a parallel region costs a thread
-# hand-off, which dominates on coarse levels (and on a loaded machine).
-_PAR_MIN_NODES = 60_000
-# Rigid solves (no FFT deflection nor GMRES between the kernels) gain from parallel kernels down
-# to a few thousand nodes: a V-cycle of the warm bench solve takes 17.5 ms at 1800x180 with the
-# levels of 23 lines and fewer serial, 14.9 ms with all 7 levels parallel (450x45: 1.7 -> 1.0 ms,
-# 900x90: 6.5 -> 3.9 ms; 2 threads; with NUMBA_NUM_THREADS=1, as the co-simulation's side
-# processes run, either twin takes the same time).  Elastic solves keep _PAR_MIN_NODES: with it
-# at 4000, bench/solver.py's cold 450x45 elastic solve took 9.0-9.4 s instead of 6.0-6.6 s, every
-# kernel slower (prolong 0.26 ms a call instead of 0.01), with OMP_WAIT_POLICY passive or active
-# and with single-threaded FFTs alike.  Same arithmetic either way (the twins share one source).
-_PAR_MIN_NODES_RIGID = 4_000
+# hand-off, which dominates on the smallest levels (and on a loaded machine).  From 4000 nodes
+# the parallel kernels win on 2 threads: a V-cycle of the warm rigid bench solve takes 14.9 ms at
+# 1800x180 with all 7 levels parallel, 17.5 ms with those of 23 lines and fewer serial (the
+# threshold was 60000; 450x45: 1.7 -> 1.0 ms, 900x90: 6.5 -> 3.9 ms), and bench/solver.py's cold
+# elastic solves take 4.3-4.6 s instead of 5.8-5.9 s at 450x45, 18.1-21.1 s instead of 21.6-24.5
+# s at 900x90 (with BLAS at one thread, see _one_blas_thread: without that, 4000 made the 450x45
+# one slower, 9.0-9.4 s).  With NUMBA_NUM_THREADS=1, as the co-simulation's side processes run,
+# either twin takes the same time.  Same arithmetic either way (the twins share one source).
+_PAR_MIN_NODES = 4_000
 
 
 def _serial_twin(kernel):
@@ -1079,10 +1135,10 @@ class _Level:
     __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
                  "yd")
 
-    def __init__(self, ny, nx, b, par_min=None):
+    def __init__(self, ny, nx, b):
         nb = 2 * b + 1
         self.ny = ny
-        self.par = ny * nx >= (_PAR_MIN_NODES if par_min is None else par_min)
+        self.par = ny * nx >= _PAR_MIN_NODES
         self.B0 = np.zeros((ny, nx, nb))
         self.Bm = np.zeros((ny, nx, nb))
         self.Bp = np.zeros((ny, nx, nb))
@@ -1104,13 +1160,13 @@ class _Level:
 class _Multigrid:
     """y-semicoarsening Galerkin multigrid with zebra x-line Gauss-Seidel (private)."""
 
-    def __init__(self, ny, nx, b, min_lines=3, par_min=None):
+    def __init__(self, ny, nx, b, min_lines=3):
         self.b = b
-        self.levels = [_Level(ny, nx, b, par_min)]
+        self.levels = [_Level(ny, nx, b)]
         n = ny
         while n > min_lines:
             n = (n - 1) // 2 + 1
-            self.levels.append(_Level(n, nx, b, par_min))
+            self.levels.append(_Level(n, nx, b))
 
     @property
     def fine(self):
@@ -1554,7 +1610,8 @@ class _CoarseElastic:
         Jc[dead, dead] = 1.0
         self.free0 = L0.mask.copy()  # the free set the coarse operator was built on
         if factor:
-            self.lu = lu_factor(Jc, overwrite_a=True, check_finite=False)  # (Jc is not kept)
+            with _all_blas_threads():
+                self.lu = lu_factor(Jc, overwrite_a=True, check_finite=False)  # (Jc is not kept)
         else:  # (tests)
             self.Jc = Jc
         self.t = np.empty((ny, nx))
@@ -1693,17 +1750,15 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
 _WS = threading.local()
 
 
-def _workspace(ny, nx, b, par_min=None):
-    """Multigrid work arrays, kept per thread for the last few grid shapes (and thresholds
-    of the parallel kernels, see _PAR_MIN_NODES)."""
+def _workspace(ny, nx, b):
+    """Multigrid work arrays, kept per thread for the last few grid shapes."""
     cache = getattr(_WS, "cache", None)
     if cache is None:
         cache = _WS.cache = {}
-    par_min = _PAR_MIN_NODES if par_min is None else par_min
-    key = (ny, nx, b, par_min)
+    key = (ny, nx, b)
     mg = cache.pop(key, None)
     if mg is None:
-        mg = _Multigrid(ny, nx, b, par_min=par_min)
+        mg = _Multigrid(ny, nx, b)
     cache[key] = mg
     while len(cache) > 3:
         cache.pop(next(iter(cache)))
@@ -1925,6 +1980,7 @@ def _outer_offsets(offsets, loads, targets, hks, B, prev, grow):
     return new
 
 
+@_one_blas_thread
 def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rho_prev=None,
                    dt_s=None, elastic=None, p_init_Pa=None, floating: Sequence[FloatingRegion] = (),
                    tol=1e-5, max_iter=100, ein_radius=2, ambient_Pa=0.0, cavitation_Pa=None,
@@ -2031,9 +2087,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     if dtinv:
         hp_t = np.ascontiguousarray(h_prev.T)
         gp_fixed = None if rho_prev is None else np.ascontiguousarray((rho_prev * h_prev).T)
-    par_min = _PAR_MIN_NODES_RIGID if rigid else _PAR_MIN_NODES
-    mg = _workspace(ny, nx, b, par_min)
-    par = nx * ny >= par_min
+    mg = _workspace(ny, nx, b)
+    par = nx * ny >= _PAR_MIN_NODES
     k_faces = _faces if par else _faces_s
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s

@@ -136,9 +136,9 @@ local minimum above its target, which the bordered Newton circles until the iter
 
 from __future__ import annotations
 
-import math
 import contextlib
 import functools
+import math
 import threading
 import types
 import weakref
@@ -157,8 +157,9 @@ from .lubricant import Lubricant
 # The solve's BLAS calls (GMRES dot products and Gram-Schmidt on node vectors, the coarse
 # system's LU solves) are short and sit between numba's parallel kernels: OpenBLAS's own threads,
 # still spinning after a call, took the cores from numba's (2 cores, the threading layer omp).
-# With BLAS at one thread, bench/solver.py's cold 450x45 elastic solve takes 4.3-4.6 s instead of
-# 5.9-6.4 s (parallel kernels from 4000 nodes), the warm 1800x180 one 4.6-4.8 s instead of 5.5 s.
+# With BLAS at one thread, bench/solver.py's cold 450x45 elastic solve takes 5.8-5.9 s instead of
+# 6.2-6.4 s, and 4.3-4.6 s with the parallel kernels from 4000 nodes (_PAR_MIN_NODES); its warm
+# 1800x180 solves 4.5-4.8 s instead of 5.5 s with both.
 # The dense LU of the coarse elastic system keeps every thread (3000 unknowns: 0.73-0.85 s on 2
 # threads, 1.2 s on 1).  Process-wide (OpenBLAS has one thread count), so nested and concurrent
 # solves share one limit, set by the first to enter and restored by the last to leave.

@@ -148,6 +148,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit, prange
 from scipy.linalg import lu_factor, lu_solve
+from scipy.sparse import csr_matrix
 
 from .elastic import ElasticInfluence
 from .errors import SolverInputError
@@ -1406,6 +1407,14 @@ def _hat_matrix(n, nodes):
     return P
 
 
+def _sparse_hats(Py, Px):
+    """CSR copies of the hat matrices and their transposes (Py, Py^T, Px, Px^T) for the coarse
+    space's restriction and prolongation: each fine row holds at most 2 of the 91 (y) / 31 (x)
+    coarse columns at 1800x180, where the dense restriction took 5.8 ms on one BLAS thread and
+    the sparse one 2.0-2.2 ms (the prolongation 2.2-2.4 ms either way)."""
+    return csr_matrix(Py), csr_matrix(Py.T), csr_matrix(Px), csr_matrix(Px.T)
+
+
 def _coupling_reach(nodes, n, w):
     """Largest coarse index distance |a - k| at which the restriction of hat a meets the image
     of hat k under an operator of fine reach ``w`` (the probing colours of _CoarseElastic)."""
@@ -1496,7 +1505,10 @@ class CoarseElasticCache:
     def nbytes(self) -> int:
         """Bytes of the arrays held (the factor's LU, pivots, hats and free set)."""
         f = self._factor
-        return 0 if f is None else sum(a.nbytes for a in (*f.lu, f.Py, f.Px, f.free0))
+        if f is None:
+            return 0
+        return (sum(a.nbytes for a in (*f.lu, f.Py, f.Px, f.free0))
+                + sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in f.hats))
 
     def clear(self):
         self.hint = None
@@ -1507,11 +1519,11 @@ class _CoarseFactor:
     """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
     :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
 
-    __slots__ = ("lu", "Py", "Px", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
+    __slots__ = ("lu", "Py", "Px", "hats", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
 
     def __init__(self, coarse):
         op = coarse.op
-        self.lu, self.Py, self.Px = coarse.lu, coarse.Py, coarse.Px
+        self.lu, self.Py, self.Px, self.hats = coarse.lu, coarse.Py, coarse.Px, coarse.hats
         self.nyc, self.nxc, self.free0 = coarse.nyc, coarse.nxc, coarse.free0
         self.elastic = weakref.ref(op.elastic)
         self.K, self.u, self.dtinv = op.K.copy(), float(op.u), float(op.dtinv)
@@ -1569,6 +1581,7 @@ class _CoarseElastic:
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
         self.Py, self.Px = _hat_matrix(ny, yc), _hat_matrix(nx, xc)
+        self.hats = _sparse_hats(self.Py, self.Px)
         self.free = L0.mask  # rewritten in place by _apply_mask: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
         ones = np.ones((ny, nx))
@@ -1626,7 +1639,7 @@ class _CoarseElastic:
             return None
         self = cls.__new__(cls)
         self.mg, self.op = mg, op
-        self.Py, self.Px, self.nyc, self.nxc = factor.Py, factor.Px, factor.nyc, factor.nxc
+        self.Py, self.Px, self.hats, self.nyc, self.nxc = factor.Py, factor.Px, factor.hats, factor.nyc, factor.nxc
         self.free = mg.fine.mask
         self.free0 = factor.free0
         if self.moved() > _COARSE_MOVED:
@@ -1647,10 +1660,14 @@ class _CoarseElastic:
         self.op = op
 
     def restrict(self, v, masked=True):
-        return self.Py.T @ (v * self.free if masked else v) @ self.Px
+        """Py^T (v * free) Px, (nyc, nxc)."""
+        Pys, PyTs, Pxs, PxTs = self.hats
+        return (PxTs @ (PyTs @ (v * self.free if masked else v)).T).T
 
     def prolong(self, Y, out):
-        np.matmul(self.Py @ Y.reshape(self.nyc, self.nxc), self.Px.T, out=out)
+        """out = (Py Y Px^T) * free."""
+        Pys, PyTs, Pxs, PxTs = self.hats
+        out[...] = (Pxs @ (Pys @ Y.reshape(self.nyc, self.nxc)).T).T
         out *= self.free
 
     def precondition(self, v, z):

@@ -201,6 +201,29 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
 
 
+def test_linear_solve_assembles_its_jacobian_once_per_newton_step(monkeypatch):
+    """A rigid iso-viscous solve (a linear problem) assembles the banded Jacobian once per
+    Newton step: not again in the iteration that finds it converged (its diagonal, for the
+    residual measure, is the first assembly's)."""
+    from pistontribo_ros.core import reynolds as R
+    h, dx, dy, _ = _skirt_film(60, 8)  # (serial kernels)
+    assert h.size < R._PAR_MIN_NODES
+    calls = []
+    assemble = R._assemble_s
+
+    def spy(*a):
+        calls.append(1)
+        return assemble(*a)
+
+    monkeypatch.setattr(R, "_assemble_s", spy)
+    res = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
+    assert res.success and res.nit >= 2
+    assert len(calls) == res.nit
+    ref = solve_reynolds(h, dx, dy, -0.95, dataclasses.replace(ISO, compressible=True), tol=1e-9, residual_tol=1e-9)
+    assert ref.success  # a compressible one is not linear: assembled in every iteration (and
+    assert len(calls) - res.nit >= ref.nit + 1  # its Poiseuille band for the line sweep per step)
+
+
 @pytest.mark.parametrize("elastic", [False, True])
 def test_solve_runs_its_levels_in_parallel_with_the_serial_numbers(monkeypatch, elastic):
     """The skirt-like film at 225x23 (5175 nodes) is above _PAR_MIN_NODES: a solve takes the

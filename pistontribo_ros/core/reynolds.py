@@ -2230,9 +2230,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             K = K_near.copy()
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
-        # b = 1 (rigid, incompressible): the Couette and squeeze terms have no pressure derivative
-        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
-        mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
+        # b = 1 (rigid, incompressible): the Couette and squeeze terms have no pressure derivative.
+        # A linear problem's Jacobian does not change with p: its diagonal (diag, for the residual
+        # measure below) is that of the first assembly, and the bands are assembled again (the
+        # last set-up masked them) only once an iteration goes on to a step - not in the
+        # iteration that finds the solve converged (~5 ms of a 190 ms rigid 1800x180 solve).
+        if not (linear and it > 0):
+            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
+            mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
         # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the
         # preconditioner uses now: the convergence test (residual_tol) and the active set
@@ -2297,6 +2302,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             prev_merit = math.inf
             continue
         nit += 1
+        if linear and it > 0:  # (see above)
+            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
+            mg.fine_changed()
         # ----- projected x-line sweep (tridiagonal line Jacobian): the Reynolds boundary of each
         # line moves to where the linearised line problem puts it, in one sweep - the pointwise
         # active-set rule frees one node per line and iteration (a diverging, nearly parallel

@@ -1095,7 +1095,7 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
         nyc, nxc = cf.nyc, cf.nxc
         assert (nyc, nxc) == (7, 13)  # every line; x-hats 8 fine nodes apart (b + 4)
         free = op.mask.ravel() > 0
-        P = np.kron(cf.Py, cf.Px) * free[:, None]
+        P = np.kron(cf.Py.toarray(), cf.Px.toarray()) * free[:, None]
         zero = np.zeros((ny, nx))
         out = np.empty((ny, nx))
         JP = np.empty((nx * ny, nyc * nxc))
@@ -1129,7 +1129,7 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
             continue
         # hats on free interior nodes (rows: also the upwind stencil inside the grid)
         ja, ia = np.divmod(np.arange(nyc * nxc), nxc)
-        xc = np.argmax(cf.Px, axis=0)  # the coarse nodes' fine x index
+        xc = np.argmax(cf.Px.toarray(), axis=0)  # the coarse nodes' fine x index
         inner = np.array([1 <= i <= nxc - 3 and 1 <= j <= nyc - 2
                           and not fixed[j, xc[i - 1]:xc[i + 1] + 1].any() for j, i in zip(ja, ia)])
         assert inner.sum() >= 30

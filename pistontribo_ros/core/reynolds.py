@@ -1408,7 +1408,7 @@ def _hat_matrix(n, nodes):
 
 
 def _sparse_hats(Py, Px):
-    """CSR copies of the hat matrices and their transposes (Py, Py^T, Px, Px^T) for the coarse
+    """The hat matrices and their transposes as CSR (Py, Py^T, Px, Px^T) for the coarse
     space's restriction and prolongation: each fine row holds at most 2 of the 91 (y) / 31 (x)
     coarse columns at 1800x180, where the dense restriction took 5.8 ms on one BLAS thread and
     the sparse one 2.0-2.2 ms (the prolongation 2.2-2.4 ms either way)."""
@@ -1507,8 +1507,8 @@ class CoarseElasticCache:
         f = self._factor
         if f is None:
             return 0
-        return (sum(a.nbytes for a in (*f.lu, f.Py, f.Px, f.free0))
-                + sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in f.hats))
+        return (sum(a.nbytes for a in (*f.lu, f.free0))
+                + sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in (f.Py, f.PyT, f.Px, f.PxT)))
 
     def clear(self):
         self.hint = None
@@ -1519,11 +1519,11 @@ class _CoarseFactor:
     """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
     :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
 
-    __slots__ = ("lu", "Py", "Px", "hats", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
+    __slots__ = ("lu", "Py", "PyT", "Px", "PxT", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
 
     def __init__(self, coarse):
         op = coarse.op
-        self.lu, self.Py, self.Px, self.hats = coarse.lu, coarse.Py, coarse.Px, coarse.hats
+        self.lu, self.Py, self.PyT, self.Px, self.PxT = coarse.lu, coarse.Py, coarse.PyT, coarse.Px, coarse.PxT
         self.nyc, self.nxc, self.free0 = coarse.nyc, coarse.nxc, coarse.free0
         self.elastic = weakref.ref(op.elastic)
         self.K, self.u, self.dtinv = op.K.copy(), float(op.u), float(op.dtinv)
@@ -1580,8 +1580,7 @@ class _CoarseElastic:
         xc = _coarse_nodes(nx, sx)
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
-        self.Py, self.Px = _hat_matrix(ny, yc), _hat_matrix(nx, xc)
-        self.hats = _sparse_hats(self.Py, self.Px)
+        self.Py, self.PyT, self.Px, self.PxT = _sparse_hats(_hat_matrix(ny, yc), _hat_matrix(nx, xc))
         self.free = L0.mask  # rewritten in place by _apply_mask: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
         ones = np.ones((ny, nx))
@@ -1639,7 +1638,8 @@ class _CoarseElastic:
             return None
         self = cls.__new__(cls)
         self.mg, self.op = mg, op
-        self.Py, self.Px, self.hats, self.nyc, self.nxc = factor.Py, factor.Px, factor.hats, factor.nyc, factor.nxc
+        self.Py, self.PyT, self.Px, self.PxT = factor.Py, factor.PyT, factor.Px, factor.PxT
+        self.nyc, self.nxc = factor.nyc, factor.nxc
         self.free = mg.fine.mask
         self.free0 = factor.free0
         if self.moved() > _COARSE_MOVED:
@@ -1661,13 +1661,11 @@ class _CoarseElastic:
 
     def restrict(self, v, masked=True):
         """Py^T (v * free) Px, (nyc, nxc)."""
-        Pys, PyTs, Pxs, PxTs = self.hats
-        return (PxTs @ (PyTs @ (v * self.free if masked else v)).T).T
+        return (self.PxT @ (self.PyT @ (v * self.free if masked else v)).T).T
 
     def prolong(self, Y, out):
         """out = (Py Y Px^T) * free."""
-        Pys, PyTs, Pxs, PxTs = self.hats
-        out[...] = (Pxs @ (Pys @ Y.reshape(self.nyc, self.nxc)).T).T
+        out[...] = (self.Px @ (self.Py @ Y.reshape(self.nyc, self.nxc)).T).T
         out *= self.free
 
     def precondition(self, v, z):
@@ -2187,6 +2185,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     outer_grow = np.zeros(len(regions))
     M_last = None  # Schur matrix (dload/doffset) of the last bordered system
     res_norm = math.inf
+
+    def assemble():  # the EIN Jacobian's bands and diagonal at the current iterate (h, rho, K, ...)
+        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
+        mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
+
     for it in range(max_iter + 1):
         # ----- state at the current iterate (a linear problem's film, density, viscosity and
         # face conductances do not depend on p: kept from the first iteration)
@@ -2236,8 +2239,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # last set-up masked them) only once an iteration goes on to a step - not in the
         # iteration that finds the solve converged (~5 ms of a 190 ms rigid 1800x180 solve).
         if not (linear and it > 0):
-            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
-            mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
+            assemble()
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
         # Jacobian *with* the far field lumped at weight _EIN_FAR, whichever weight the
         # preconditioner uses now: the convergence test (residual_tol) and the active set
@@ -2303,8 +2305,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             continue
         nit += 1
         if linear and it > 0:  # (see above)
-            k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
-            mg.fine_changed()
+            assemble()
         # ----- projected x-line sweep (tridiagonal line Jacobian): the Reynolds boundary of each
         # line moves to where the linearised line problem puts it, in one sweep - the pointwise
         # active-set rule frees one node per line and iteration (a diverging, nearly parallel

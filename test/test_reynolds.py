@@ -250,15 +250,19 @@ def test_solve_runs_its_levels_in_parallel_with_the_serial_numbers(monkeypatch, 
     assert np.array_equal(par.p_Pa, ser.p_Pa)
 
 
+def _blas_threads():
+    """{library path: thread count} of the loaded BLAS libraries (threadpoolctl)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    return {i["filepath"]: i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
+
+
 def test_solve_runs_blas_at_one_thread_and_restores_it():
     """BLAS at one thread during a solve (see reynolds._one_blas_thread), the dense LU of the
     coarse elastic system at the process's count, and the count restored after the solve, after
     a failing one and after nested solves."""
     threadpoolctl = pytest.importorskip("threadpoolctl")
     from pistontribo_ros.core import reynolds as R
-
-    def blas_threads():
-        return {i["filepath"]: i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
+    blas_threads = _blas_threads
 
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
         before = blas_threads()
@@ -1193,7 +1197,7 @@ def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, co
     seen = []
 
     def lu(*a, **k):
-        seen.append({i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"})
+        seen.append(set(_blas_threads().values()))
         return lu_factor(*a, **k)
 
     lu_factor = R.lu_factor

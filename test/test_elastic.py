@@ -25,6 +25,23 @@ def test_fft_equals_direct_summation(shape):
     assert np.max(np.abs(w_fft - w_dir)) <= 1e-10 * np.max(np.abs(w_dir))
 
 
+@pytest.mark.parametrize("shape", [(7, 5), (33, 4), (12, 1), (240, 24)])
+def test_single_precision_product_matches_double(shape):
+    # the Reynolds solver's Newton-operator products take the complex64 transforms: float32
+    # round-off (6e-8) through four transforms of a few hundred points, bound 2e-6 of max |w|;
+    # the pressure field has a sign change so that the result is not one smooth bump
+    rng = np.random.default_rng(4)
+    nx, ny = shape
+    el = ElasticInfluence(nx, ny, 18e-6, 0.83e-3, E)
+    p_t = (rng.random((ny, nx)) - 0.3) * 1e7
+    w64, w32 = np.empty((ny, nx)), np.empty((ny, nx))
+    el._deflect_t(p_t, w64)
+    el._deflect_t(p_t, w32, single=True)
+    assert w32.dtype == np.float64
+    err = np.max(np.abs(w32 - w64)) / np.max(np.abs(w64))
+    assert 0.0 < err <= 2e-6  # (0 < : the single path does run in single precision)
+
+
 def test_uniform_rectangle_centre_deflection_closed_form():
     # a block of 2m+1 x 2n+1 patches is exactly a 2a x 2b rectangle: superposition is exact
     m, n, dx, dy = 6, 4, 1e-4, 3e-4

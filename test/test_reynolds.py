@@ -1073,7 +1073,9 @@ def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho):
     mg.setup(ydiag=True)
     p = 1e6 * np.outer(np.sin(np.linspace(0.0, np.pi, ny)), np.sin(np.linspace(0.0, np.pi, nx)))
     A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-16  # node conductances of the same film
-    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=False)
+    # (double-precision products: the tests of the preconditioner solve to 1e-9)
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=False,
+                           single=False)
     return mg, op, fixed
 
 
@@ -1186,6 +1188,17 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     made.clear()
     R._fgmres(mg, rhs, x2, op, 1e-9, 80, None, None, make, n0 + 1)  # converged before: never built
     assert not made
+    # the solver's single-precision products (float32 transforms of the far field): GMRES to
+    # 1e-5 (below the solver's 3e-2) gives the same step to the tolerance, its true residual
+    # within 1e-5 of |rhs| plus the products' round-off
+    op.single = True
+    x3 = np.empty((ny, nx))
+    n3, ratio3 = R._fgmres(mg, rhs, x3, op, 1e-5, 80, None, R._CoarseElastic(mg, op))
+    assert ratio3 <= 1e-5
+    op.single = False
+    op(x3, Jx)
+    assert np.linalg.norm(Jx - rhs) <= 2e-5 * np.linalg.norm(rhs)
+    np.testing.assert_allclose(x3, x0, rtol=0, atol=1e-4 * np.abs(x0).max())
 
 
 def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, conformal_skirt):

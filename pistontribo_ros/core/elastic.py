@@ -108,6 +108,10 @@ class ElasticInfluence:
         # spectrum in the solver's (y, x) layout: x (the long, contiguous axis) is transformed
         # first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
         self._kf_t = sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers)
+        # The padded kernel is even in both lags (lag m sits at m and sx - m), so its spectrum
+        # is real (imaginary part 2e-15 of the real one at 1800x180): the single-precision
+        # product of _deflect_t multiplies by its real part alone.
+        self._kf32_t = self._kf_t.real.astype(np.float32)
 
     @classmethod
     def zero(cls, nx: int, ny: int, dx_m: float, dy_m: float) -> "ElasticInfluence":
@@ -168,11 +172,19 @@ class ElasticInfluence:
         self._deflect_t(p.T, out.T)
         return out
 
-    def _deflect_t(self, p_t, out_t):
-        """Unchecked deflection in the solver's layout: ``p_t`` and ``out_t`` are (ny, nx)."""
+    def _deflect_t(self, p_t, out_t, single=False):
+        """Unchecked deflection in the solver's layout: ``p_t`` and ``out_t`` are (ny, nx).
+
+        ``single``: the transforms in single precision (complex64), for the Newton operator's
+        products of the Reynolds solver, which GMRES solves to a relative residual of a few
+        per cent: 8.1 ms against 13.7 ms at 1800x180 on 2 threads, 4e-7 of max |w| off the
+        double-precision deflection (the round-off of float32 through the four transforms).
+        The film and the residual always take the double-precision deflection."""
         if self.rigid:
             out_t[...] = 0.0
             return out_t
+        if single:
+            return self._deflect_t32(p_t, out_t)
         # rows beyond ny of the padded pressure are zero: real transform along x on the ny
         # rows only, then along y over a buffer whose rows beyond ny are zero; the inverse
         # keeps only ny rows.  The y padding is written into a kept buffer: scipy.fft's own
@@ -187,6 +199,21 @@ class ElasticInfluence:
         buf[ny:] = 0.0
         q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
         q *= self._kf_t
+        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
+        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
+        out_t[...] = w[:, : self.nx]
+        return out_t
+
+    def _deflect_t32(self, p_t, out_t):
+        wk = self.workers
+        buf = getattr(self._tls, "buf32", None)
+        if buf is None:
+            buf = self._tls.buf32 = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64)
+        ny = self.ny
+        buf[:ny] = sfft.rfft(p_t.astype(np.float32), n=self._sx, axis=1, workers=wk)
+        buf[ny:] = 0.0
+        q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
+        q *= self._kf32_t
         q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
         w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
         out_t[...] = w[:, : self.nx]

@@ -1283,11 +1283,18 @@ class _NewtonOperator:
     900x90 window, 8-13 with it).  The conductance's viscosity derivative is left out: in a
     hard piezoviscous contact (Hertzian line contact of the tests) it makes Newton diverge,
     while the ring and skirt trials converge as fast without it.  Rows of fixed nodes
-    (``mask`` = 0) are zero.  ``conductance``: (p, h, A, drho_dp / rho) at the iterate."""
+    (``mask`` = 0) are zero.  ``conductance``: (p, h, A, drho_dp / rho) at the iterate.
+    ``single``: the deflection w(v) by single-precision transforms (4e-7 of max |w| off, see
+    ElasticInfluence._deflect_t), which GMRES's relative residual of 3e-2 (_GM_RTOL) does not
+    see: one bench-like 1800x180 solve takes 2 of them per GMRES iteration, 13.7 -> 8.1 ms each
+    (warm bench solves 2.9-3.1 s -> 2.7 s, the same Newton and GMRES counts).  It bounds what
+    GMRES can reach at ~1e-6 relative residual; tests of the preconditioner's algebra to 1e-9
+    take the double-precision product."""
 
-    def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True):
+    def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True, single=True):
         ny, nx = rho.shape
         self.mg, self.elastic, self.K, self.r, self.rho = mg, elastic, K, r, rho
+        self.single = bool(single)
         self.u, self.dx, self.dy, self.dtinv, self.mask = u, dx, dy, dtinv, mask
         p, h, A, dln = conductance
         self.p, self.A = p, A
@@ -1302,7 +1309,7 @@ class _NewtonOperator:
     def __call__(self, v, out):
         L0 = self.mg.fine
         self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
-        self.elastic._deflect_t(v, self.wv)
+        self.elastic._deflect_t(v, self.wv, single=self.single)
         np.multiply(self.A3h, self.wv, out=self.dA)
         np.multiply(self.cA, v, out=self.pois)  # (pois: scratch until k_dcoef writes it)
         self.dA += self.pois

@@ -1201,6 +1201,39 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     np.testing.assert_allclose(x3, x0, rtol=0, atol=1e-4 * np.abs(x0).max())
 
 
+def test_gmres_forcing_loosens_once_only_the_pressure_change_is_outstanding(monkeypatch, conformal_skirt):
+    """Elastic Newton steps solve GMRES to 3e-2 (_GM_RTOL) until the residual test holds; after
+    that, to 0.1 tol / (last pressure change), at most _GM_LATE_RTOL: the step's error stays
+    below tol / 10 (solves without floating regions).  The solution is the one of the fixed
+    forcing, to the tolerance."""
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    calls = []
+    real = R._fgmres
+
+    def spy(mg, b, x, apply_J, rtol, *a, **k):
+        calls.append(rtol)
+        return real(mg, b, x, apply_J, rtol, *a, **k)
+
+    monkeypatch.setattr(R, "_fgmres", spy)
+    tol = 1e-5
+    res = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, tol=tol)
+    assert res.success
+    hist = res.history  # (residual, pressure change before the step, load error, GMRES so far)
+    assert len(calls) == res.nit
+    expect = []
+    for k in range(res.nit):
+        rn, pc = hist[k][0], hist[k][1]
+        late = rn <= tol and math.isfinite(pc)
+        expect.append(min(R._GM_LATE_RTOL, max(R._GM_RTOL, 0.1 * tol / pc)) if late else R._GM_RTOL)
+    assert calls == pytest.approx(expect, rel=1e-12)
+    assert any(c > R._GM_RTOL for c in calls)  # (the case has such a step)
+    monkeypatch.setattr(R, "_GM_LATE_RTOL", R._GM_RTOL)  # the fixed forcing
+    fixed = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, tol=tol)
+    assert fixed.success
+    assert np.max(np.abs(res.p_Pa - fixed.p_Pa)) <= 5 * tol * float(fixed.p_Pa.max())
+
+
 def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, conformal_skirt):
     """The two-level solve's dense LU keeps the BLAS threads the process had (the rest of the
     solve runs at one, see reynolds._one_blas_thread)."""

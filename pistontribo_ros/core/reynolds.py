@@ -226,6 +226,7 @@ _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reyn
 # window in-process 1701 -> 1600 Newton iterations in 704 -> 720 side solves.  (450x45 and 900x90
 # bench solves: 2 more GMRES iterations, the same Newton counts; 3: ring-pack 47 / 145.)
 _GM_MIN_ITER = 2
+_GM_LATE_RTOL = 0.09  # largest GMRES forcing term of the last Newton steps (see solve_reynolds)
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -2447,11 +2448,23 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 coarse, coarse_on = _CoarseElastic(mg, op), True
                 return coarse
 
+            # Forcing term once the residual test holds and the pressure change alone is
+            # outstanding (eq. 24): the step's error (~ its relative residual x its size, the
+            # size below the last pressure change as Newton converges) need only stay below
+            # tol / 10, as on the rigid path; at most _GM_LATE_RTOL, below _EIN_STALL.  Warm
+            # bench solves at 1800x180 (5 Newton iterations): the last step's GMRES 8 -> 6
+            # iterations, 2.64-2.73 s -> 2.50-2.57 s.  Not with floating regions: the lead-in
+            # state of test_floating_outer, which circles a ring-load minimum, then took the
+            # 100-iteration cap instead of 69.
+            gm_forcing = gm_rtol
+            if not regions and res_norm <= rtol_res and math.isfinite(pchange):
+                gm_forcing = min(_GM_LATE_RTOL, max(gm_rtol, 0.1 * tol / max(pchange, 1e-300)))
+
             def lin_solve(bvec, xvec, border=None):
                 nonlocal gm_ratio, nit_linear, coarse_stale, coarse_used
                 had = coarse is not None
                 late = coarse_mode is None and ein_far == 0.0 and not had
-                k, ratio = _fgmres(mg, bvec, xvec, op, gm_rtol, gm_maxit, border, coarse,
+                k, ratio = _fgmres(mg, bvec, xvec, op, gm_forcing, gm_maxit, border, coarse,
                                    make_coarse if late else None, _COARSE_AFTER)
                 nit_linear += k
                 gm_ratio = ratio

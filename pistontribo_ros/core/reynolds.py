@@ -1020,6 +1020,16 @@ def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
             dP[j, i] = z[i] - (p[j, i] - pcav)
 
 
+@njit(cache=True, inline="always")  # (a call per node: no array reference counting)
+def _dh_node(dh, rho, j, i, nx, u, dx, dtinv, ms, ws):
+    """dF/dh . dh at node (j, i) (Couette + squeeze film derivative)."""
+    nm = _couette_weights(i, nx, u, dx, ms, ws)
+    c = 0.0
+    for q in range(nm):
+        c += ws[q] * rho[j, ms[q]] * dh[j, ms[q]]
+    return u * c + dtinv * rho[j, i] * dh[j, i]
+
+
 @njit(cache=True, parallel=True)
 def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
     """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only."""
@@ -1031,11 +1041,7 @@ def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
             if mask[j, i] == 0.0:
                 out[j, i] = 0.0
                 continue
-            nm = _couette_weights(i, nx, u, dx, ms, ws)
-            c = 0.0
-            for q in range(nm):
-                c += ws[q] * rho[j, ms[q]] * dh[j, ms[q]]
-            out[j, i] = u * c + dtinv * rho[j, i] * dh[j, i]
+            out[j, i] = _dh_node(dh, rho, j, i, nx, u, dx, dtinv, ms, ws)
 
 
 @njit(cache=True)
@@ -1068,17 +1074,48 @@ def _apply_dcoef(p, A, dA, dx, dy, mask, out):
             out[j, i] = -s
 
 
+@njit(cache=True, inline="always")  # (a call per node: no array reference counting)
+def _conv_node(v, K, r, j, i, nx):
+    """sum_q K[q + r] v[j, i + q], |q| <= r (the EIN near field at node (j, i))."""
+    s = 0.0
+    for q in range(-r, r + 1):
+        n = i + q
+        if n >= 0 and n < nx:
+            s += K[q + r] * v[j, n]
+    return s
+
+
 @njit(cache=True, parallel=True)
 def _line_conv(v, K, r, out):
     ny, nx = v.shape
     for j in prange(ny):
         for i in range(nx):
-            s = 0.0
-            for q in range(-r, r + 1):
-                n = i + q
-                if n >= 0 and n < nx:
-                    s += K[q + r] * v[j, n]
-            out[j, i] = s
+            out[j, i] = _conv_node(v, K, r, j, i, nx)
+
+
+@njit(cache=True, parallel=True)
+def _dcoef_input(A3h, w, cA, v, out):
+    """out = A3h w + cA v: the change of the node conductances (_NewtonOperator)."""
+    ny, nx = v.shape
+    for j in prange(ny):
+        for i in range(nx):
+            out[j, i] = A3h[j, i] * w[j, i] + cA[j, i] * v[j, i]
+
+
+@njit(cache=True, parallel=True)
+def _newton_tail(w, v, K, r, rho, u, dx, dtinv, mask, Jv, pois, far, out):
+    """The end of a Newton-operator product, line by line: far = w - K_EIN * v (the deflection
+    beyond the near field), then out = (dF/dh . far - Jv) + pois on the rows of free nodes
+    (_line_conv, _apply_dh and two array operations in one pass, the same arithmetic)."""
+    ny, nx = v.shape
+    for j in prange(ny):
+        ms = np.empty(3, dtype=np.int64)
+        ws = np.empty(3)
+        for i in range(nx):
+            far[j, i] = w[j, i] - _conv_node(v, K, r, j, i, nx)
+        for i in range(nx):
+            d = 0.0 if mask[j, i] == 0.0 else _dh_node(far, rho, j, i, nx, u, dx, dtinv, ms, ws)
+            out[j, i] = (d - Jv[j, i]) + pois[j, i]
 
 
 # ============================================================================ multigrid
@@ -1124,6 +1161,8 @@ _front_extend_s = _serial_twin(_front_extend)
 _apply_dh_s = _serial_twin(_apply_dh)
 _apply_dcoef_s = _serial_twin(_apply_dcoef)
 _line_conv_s = _serial_twin(_line_conv)
+_dcoef_input_s = _serial_twin(_dcoef_input)
+_newton_tail_s = _serial_twin(_newton_tail)
 _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
 _residual_op_tri_s = _serial_twin(_residual_op_tri)
@@ -1301,25 +1340,20 @@ class _NewtonOperator:
         self.p, self.A = p, A
         self.A3h = 3.0 * A / h
         self.cA = A * dln
-        self.k_conv, self.k_dh, self.k_dcoef = ((_line_conv, _apply_dh, _apply_dcoef) if par
-                                                else (_line_conv_s, _apply_dh_s, _apply_dcoef_s))
+        self.k_dcoef, self.k_dA, self.k_tail = ((_apply_dcoef, _dcoef_input, _newton_tail) if par
+                                                else (_apply_dcoef_s, _dcoef_input_s, _newton_tail_s))
         self.zero = np.zeros((ny, nx))
-        self.tmp, self.wv, self.near, self.Jv = (np.zeros((ny, nx)) for _ in range(4))
+        self.wv, self.far, self.Jv = (np.zeros((ny, nx)) for _ in range(3))
         self.dA, self.pois = np.zeros((ny, nx)), np.zeros((ny, nx))
 
     def __call__(self, v, out):
         L0 = self.mg.fine
         self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
         self.elastic._deflect_t(v, self.wv, single=self.single)
-        np.multiply(self.A3h, self.wv, out=self.dA)
-        np.multiply(self.cA, v, out=self.pois)  # (pois: scratch until k_dcoef writes it)
-        self.dA += self.pois
+        self.k_dA(self.A3h, self.wv, self.cA, v, self.dA)
         self.k_dcoef(self.p, self.A, self.dA, self.dx, self.dy, self.mask, self.pois)
-        self.k_conv(v, self.K, self.r, self.near)
-        np.subtract(self.wv, self.near, out=self.wv)
-        self.k_dh(self.wv, self.rho, self.u, self.dx, self.dtinv, self.mask, self.tmp)
-        np.subtract(self.tmp, self.Jv, out=out)
-        out += self.pois
+        self.k_tail(self.wv, v, self.K, self.r, self.rho, self.u, self.dx, self.dtinv, self.mask, self.Jv,
+                    self.pois, self.far, out)
 
 
 class _Border:

@@ -59,3 +59,27 @@ def test_from_params_and_bad_input():
         Lubricant(viscosity_Pa_s=-1.0)
     with pytest.raises(SolverInputError, match="roelands_z"):
         Lubricant(roelands_z=float("nan"))
+
+
+def test_state_equations_keep_shape_clip_negative_pressures_and_propagate_nan():
+    # the laws run as one numba pass over the pressures: any shape (0-d included), a
+    # non-contiguous view, p < 0 counted as 0 (the published forms' range), NaN kept (the
+    # Reynolds solver's divergence test reads it)
+    lub = Lubricant(viscosity_Pa_s=0.02, density_kg_m3=850.0, roelands_z=0.67)
+    rng = np.random.default_rng(2)
+    p = rng.uniform(-1e8, 8e8, (6, 9)).T  # (9, 6), not C-contiguous
+    q = np.maximum(p, 0.0)
+    c = math.log(0.02) + 9.67
+    eta = 0.02 * np.exp(c * (-1.0 + (1.0 + 5.1e-9 * q) ** 0.67))
+    rho = 850.0 * (1 + 0.6e-9 * q / (1 + 1.7e-9 * q))
+    drho = 850.0 * 0.6e-9 / (1 + 1.7e-9 * q) ** 2
+    for got, ref in ((lub.viscosity(p), eta), (lub.density(p), rho), (lub.ddensity_dp(p), drho)):
+        assert got.shape == p.shape
+        np.testing.assert_allclose(got, ref, rtol=1e-14, atol=0)
+    assert np.any(p < 0) and lub.viscosity(-5e7) == pytest.approx(0.02, rel=1e-15)
+    assert np.shape(lub.density(3e8)) == ()
+    assert lub.density(3e8) == pytest.approx(850.0 * (1 + 0.6e-9 * 3e8 / (1 + 1.7e-9 * 3e8)), rel=1e-15)
+    bad = np.array([1e8, np.nan])
+    for f in (lub.viscosity, lub.density, lub.ddensity_dp):
+        out = f(bad)
+        assert np.isfinite(out[0]) and np.isnan(out[1])

@@ -970,42 +970,26 @@ def test_newton_operator_product_is_the_composition_of_its_kernels(serial):
     # kernels and array operations (the same deflection, single precision as in the solver)
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(12)
-    nx, ny, dx, dy, Ep = 45, 8, 2e-5, 4e-4, 1e11
-    r, u, dtinv = 2, -3.0, 5e3
-    b = r + 2
-    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    nx, ny, r, u, dtinv = 97, 7, 2, -3.0, 5e3
+    el = ElasticInfluence(nx, ny, 2e-5, 4e-4, 1e11, workers=1)
     K = el.near_field(r)
-    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1)) * 1e-12
-    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx)) * 1e-12
     rho = rng.uniform(800.0, 900.0, (ny, nx))
-    h = rng.uniform(1e-6, 2e-6, (ny, nx))
-    mg = R._Multigrid(ny, nx, b)
+    mg, op, fixed = _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=not serial, single=True)
     L0 = mg.fine
-    R._assemble(Axf, Ayf, rho, rng.uniform(0.0, 1e-7, (ny, nx)), h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm,
-                L0.Bp, np.zeros((ny, nx)))
-    fixed = rng.uniform(size=(ny, nx)) < 0.2
-    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-    mg.setup(ydiag=True)
-    p = rng.uniform(0.0, 1e6, (ny, nx))
-    A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-12
-    dln = rng.uniform(0.0, 2e-8, (ny, nx))
-    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, dln), par=not serial)
     v = rng.standard_normal((ny, nx)) * 1e6
     got = np.empty((ny, nx))
     op(v, got)
     Jv, w, near, dh, pois = (np.zeros((ny, nx)) for _ in range(5))
     mg.residual(L0, np.zeros((ny, nx)), v, Jv)
     el._deflect_t(v, w, single=True)
-    dA = op.A3h * w + op.cA * v
-    R._apply_dcoef(p, A, dA, dx, dy, L0.mask, pois)
+    R._apply_dcoef(op.p, op.A, op.A3h * w + op.cA * v, el.dx_m, el.dy_m, L0.mask, pois)
     R._line_conv(v, K, r, near)
-    R._apply_dh(w - near, rho, u, dx, dtinv, L0.mask, dh)
+    R._apply_dh(w - near, rho, u, el.dx_m, dtinv, L0.mask, dh)
     ref = dh - Jv
     ref += pois
     assert np.array_equal(got, ref)
     assert np.array_equal(op.far, w - near)
-    assert np.abs(ref).max() > 0
+    assert np.abs(dh).max() > 0 and np.abs(pois).max() > 0
 
 
 def test_apply_dcoef_is_the_derivative_of_the_poiseuille_term():
@@ -1097,8 +1081,10 @@ def test_newton_operator_is_the_jacobian_of_the_elastic_piezoviscous_residual(se
     assert np.abs(Jv - fd).max() > 1e-2 * np.abs(fd).max()
 
 
-def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho):
-    """EIN fine level + Newton operator of a random film with the boundary and a block fixed."""
+def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=False, single=False):
+    """EIN fine level + Newton operator of a random film with the boundary and a block fixed
+    (nx > 70).  Double-precision products by default: the tests of the preconditioner solve
+    to 1e-9."""
     from pistontribo_ros.core import reynolds as R
     b = r + 2
     dx, dy = el.dx_m, el.dy_m
@@ -1118,9 +1104,8 @@ def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho):
     mg.setup(ydiag=True)
     p = 1e6 * np.outer(np.sin(np.linspace(0.0, np.pi, ny)), np.sin(np.linspace(0.0, np.pi, nx)))
     A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-16  # node conductances of the same film
-    # (double-precision products: the tests of the preconditioner solve to 1e-9)
-    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=False,
-                           single=False)
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=par,
+                           single=single)
     return mg, op, fixed
 
 

@@ -183,37 +183,22 @@ class ElasticInfluence:
         if self.rigid:
             out_t[...] = 0.0
             return out_t
-        if single:
-            return self._deflect_t32(p_t, out_t)
         # rows beyond ny of the padded pressure are zero: real transform along x on the ny
         # rows only, then along y over a buffer whose rows beyond ny are zero; the inverse
         # keeps only ny rows.  The y padding is written into a kept buffer: scipy.fft's own
         # zero padding (n=) copied the half-spectrum and made the forward y transform cost
         # 10-13 ms instead of 3 ms at 1800x180 (whole deflection 24-28 -> 11-12 ms).
         wk = self.workers
-        buf = getattr(self._tls, "buf", None)
+        name, kf = ("buf32", self._kf32_t) if single else ("buf", self._kf_t)
+        buf = getattr(self._tls, name, None)
         if buf is None:
-            buf = self._tls.buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=complex)
+            buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64 if single else complex)
+            setattr(self._tls, name, buf)
         ny = self.ny
-        buf[:ny] = sfft.rfft(p_t, n=self._sx, axis=1, workers=wk)
+        buf[:ny] = sfft.rfft(p_t.astype(np.float32) if single else p_t, n=self._sx, axis=1, workers=wk)
         buf[ny:] = 0.0
         q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
-        q *= self._kf_t
-        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
-        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
-        out_t[...] = w[:, : self.nx]
-        return out_t
-
-    def _deflect_t32(self, p_t, out_t):
-        wk = self.workers
-        buf = getattr(self._tls, "buf32", None)
-        if buf is None:
-            buf = self._tls.buf32 = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64)
-        ny = self.ny
-        buf[:ny] = sfft.rfft(p_t.astype(np.float32), n=self._sx, axis=1, workers=wk)
-        buf[ny:] = 0.0
-        q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
-        q *= self._kf32_t
+        q *= kf
         q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
         w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
         out_t[...] = w[:, : self.nx]

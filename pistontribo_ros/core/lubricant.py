@@ -42,8 +42,9 @@ DH_B_INV_Pa = 1.7e-9
 
 # The state equations as one pass over the pressures (numba) instead of numpy's chain of
 # temporaries: the elastic Reynolds solve evaluates them on the whole grid every Newton
-# iteration (1800x180 Roelands viscosity 14 -> 7 ms, the same numbers).  Negative pressures
-# count as 0 (np.maximum(p, 0), NaN kept: the solver's divergence test reads it).
+# iteration (1800x180: Roelands viscosity 17-18 -> 7-9 ms, density 6.5 -> 0.2 ms, the same
+# numbers).  Negative pressures count as 0 (np.maximum(p, 0), NaN kept: the solver's
+# divergence test reads it).
 
 @njit(cache=True, inline="always")
 def _clip0(a):

@@ -1,7 +1,9 @@
 """Shared fixtures of the node tests: isolated ROS domain per test, localhost only."""
+import fcntl
 import os
 import random
 import sys
+import tempfile
 
 import pytest
 
@@ -10,16 +12,28 @@ from pistontribo_ros.nodes._env import node_env
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HELPERS = os.path.join(ROOT, "test", "ros_helpers")
 PY = sys.executable
-_USED_DOMAINS = set()
+_USED_DOMAINS = {}  # domain id -> its lock file, held open until this test process exits
 
 
 def _fresh_domain():
+    """A ROS domain id in 100-200 that no earlier test of this process and no other test process
+    on this machine holds: each id is taken with an exclusive lock on a file in the temporary
+    directory, released by the kernel when the process ends.  (Two test suites run at once, as a
+    fresh-clone check beside the working copy's, drew the same random ids: a test's dynamics node
+    then saw the other suite's nodes, and a node test failed in each.)"""
     rng = random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little"))
-    while True:
-        d = rng.randint(100, 200)
-        if d not in _USED_DOMAINS:
-            _USED_DOMAINS.add(d)
-            return d
+    for d in rng.sample(range(100, 201), 101):
+        if d in _USED_DOMAINS:
+            continue
+        fh = open(os.path.join(tempfile.gettempdir(), f"pistontribo_test_domain_{d}.lock"), "a")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _USED_DOMAINS[d] = fh
+        return d
+    raise RuntimeError("no free ROS domain id in 100-200 (101 tests or other test processes hold them)")
 
 
 @pytest.fixture

@@ -227,6 +227,15 @@ _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reyn
 # bench solves: 2 more GMRES iterations, the same Newton counts; 3: ring-pack 47 / 145.)
 _GM_MIN_ITER = 2
 _GM_LATE_RTOL = 0.09  # largest GMRES forcing term of the last Newton steps (see solve_reynolds)
+
+
+def _late_forcing(base, cap, tol, pchange):
+    """Relative tolerance of a Newton step's linear solve once it only has to keep the step's
+    error (~ its relative residual x its size, the size below the last pressure change) under
+    tol / 10: 0.1 tol / pchange, between ``base`` and ``cap`` (``base`` while pchange is inf)."""
+    if not math.isfinite(pchange):
+        return base
+    return min(cap, max(base, 0.1 * tol / max(pchange, 1e-300)))
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -1323,7 +1332,8 @@ class _NewtonOperator:
     900x90 window, 8-13 with it).  The conductance's viscosity derivative is left out: in a
     hard piezoviscous contact (Hertzian line contact of the tests) it makes Newton diverge,
     while the ring and skirt trials converge as fast without it.  Rows of fixed nodes
-    (``mask`` = 0) are zero.  ``conductance``: (p, h, A, drho_dp / rho) at the iterate.
+    (``mask`` = 0) are the identity (the masked EIN rows; the other terms are zero there).
+    ``conductance``: (p, h, A, drho_dp / rho) at the iterate.
     ``single``: the deflection w(v) by single-precision transforms (4e-7 of max |w| off, see
     ElasticInfluence._deflect_t), which GMRES's relative residual of 3e-2 (_GM_RTOL) does not
     see: one bench-like 1800x180 solve takes 2 of them per GMRES iteration, 13.7 -> 8.1 ms each
@@ -2491,8 +2501,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # state of test_floating_outer, which circles a ring-load minimum, then took the
             # 100-iteration cap instead of 69.
             gm_forcing = gm_rtol
-            if not regions and res_norm <= rtol_res and math.isfinite(pchange):
-                gm_forcing = min(_GM_LATE_RTOL, max(gm_rtol, 0.1 * tol / max(pchange, 1e-300)))
+            if not regions and res_norm <= rtol_res:
+                gm_forcing = _late_forcing(gm_rtol, _GM_LATE_RTOL, tol, pchange)
 
             def lin_solve(bvec, xvec, border=None):
                 nonlocal gm_ratio, nit_linear, coarse_stale, coarse_used
@@ -2521,9 +2531,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
             # of a linear problem: the step's error (~ its relative residual x its size, the size
             # ~ the previous pressure change) need only stay below tol / 10.
-            forcing = mg_rtol
-            if linear and math.isfinite(pchange):
-                forcing = min(0.1, max(mg_rtol, 0.1 * tol / max(pchange, 1e-300)))
+            forcing = _late_forcing(mg_rtol, 0.1, tol, pchange) if linear else mg_rtol
             lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
         else:
             lin_solve(rhs, e, None if border is None or border.degenerate else border)

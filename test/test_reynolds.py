@@ -707,6 +707,45 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
         np.testing.assert_allclose(r_yd, r_band, rtol=1e-12, atol=1e-12 * np.abs(r_band).max())
 
 
+@pytest.mark.parametrize("b", [1, 3])
+def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
+    # after a half sweep of the lines of one colour, those lines' equations hold (each line is
+    # solved exactly given its neighbour lines, all of the other colour): the multigrid computes
+    # the residual on the other colour's lines alone and sets it to 0 on the swept ones.  Each
+    # level's kernel (the fine one with centre-only y-coupling, the Galerkin coarse ones with
+    # full bands), parallel and serial.
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(11)
+    ny, nx = 23, 31
+    nb = 2 * b + 1
+    mg = R._Multigrid(ny, nx, b)
+    L0 = mg.fine
+    r = b - 2 if b > 1 else 0
+    R._assemble(rng.uniform(0.5, 2.0, (ny, nx - 1)), rng.uniform(0.5, 2.0, (ny - 1, nx)),
+                rng.uniform(800.0, 900.0, (ny, nx)), rng.uniform(0.0, 1e-7, (ny, nx)),
+                *(2 * [rng.uniform(1e-6, 2e-6, (ny, nx))]), rng.uniform(0.0, 1e-12, 2 * r + 1), r,
+                -0.9, 1e-5, 1e-3, 50.0, b, L0.B0, L0.Bm, L0.Bp, np.zeros((ny, nx)), b == 1)
+    fixed = rng.uniform(size=(ny, nx)) < 0.2
+    fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
+    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
+    mg.setup(ydiag=True)
+    assert len(mg.levels) >= 3 and L0.yd and mg.levels[1].Bm[:, :, [0, nb - 1]].any()
+    for L in mg.levels:
+        for par in (True, False):
+            L.par = par
+            for c in (0, 1):
+                rhs = rng.standard_normal(L.e.shape)
+                e = rng.standard_normal(L.e.shape)
+                mg._smooth(L, rhs, e, (c, 1 - c))  # the last half sweep solves the lines of colour 1 - c
+                full = np.empty_like(e)
+                mg.residual(L, rhs, e, full)
+                half = np.full_like(e, np.nan)
+                mg.residual(L, rhs, e, half, c)
+                assert np.array_equal(half[c::2], full[c::2]) and np.abs(full[c::2]).max() > 1e-3
+                assert not half[1 - c::2].any()
+                assert np.abs(full[1 - c::2]).max() <= 1e-12 * np.abs(full[c::2]).max()
+
+
 def test_multigrid_reads_the_bands_again_after_the_fine_operator_changed():
     # solve_reynolds re-assembles the unmasked fine operator every Newton iteration and applies
     # it (line-sweep update, active-set right-hand side) before the next setup: the fine kernels

@@ -387,11 +387,25 @@ def _zebra_sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e, color):
             e[j, i] = x[i]
 
 
+@njit(cache=True)
+def _other_colour(out, j, color):
+    """True (and line j of out zeroed) if ``color`` >= 0 and line j is not of that colour."""
+    if color < 0 or (j & 1) == color:
+        return False
+    oj = out[j]
+    for i in range(oj.shape[0]):
+        oj[i] = 0.0
+    return True
+
+
 @njit(cache=True, parallel=True)
-def _residual_op(B0, Bm, Bp, b, rhs, e, out):
-    """out = rhs - A e."""
+def _residual_op(B0, Bm, Bp, b, rhs, e, out, color=-1):
+    """out = rhs - A e (``color`` >= 0: on the lines of that colour only, 0 on the others; see
+    _Multigrid.residual)."""
     ny, nx = e.shape
     for j in prange(ny):
+        if _other_colour(out, j, color):
+            continue
         for i in range(nx):
             s = rhs[j, i]
             for k in range(2 * b + 1):
@@ -579,10 +593,12 @@ def _zebra_sweep_tri(W, Bm, Bp, rhs, e, color):
 
 
 @njit(cache=True, parallel=True)
-def _residual_op_tri(B0, Bm, Bp, rhs, e, out):
+def _residual_op_tri(B0, Bm, Bp, rhs, e, out, color=-1):
     """_residual_op for b = 1: out = rhs - A e."""
     ny, nx = e.shape
     for j in prange(ny):
+        if _other_colour(out, j, color):
+            continue
         ej = e[j]
         B0j = B0[j]
         Bmj = Bm[j]
@@ -636,11 +652,13 @@ def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color):
 
 
 @njit(cache=True, parallel=True)
-def _residual_op_yd(B0, ym, yp, b, rhs, e, out):
+def _residual_op_yd(B0, ym, yp, b, rhs, e, out, color=-1):
     """out = rhs - A e with the y-coupling of centre entries ym, yp."""
     ny, nx = e.shape
     nb = 2 * b + 1
     for j in prange(ny):
+        if _other_colour(out, j, color):
+            continue
         ej = e[j]
         B0j = B0[j]
         ymj = ym[j]
@@ -1257,14 +1275,19 @@ class _Multigrid:
         L0 = self.levels[0]
         L0.yd = factored and L0.ym is not None
 
-    def residual(self, L, rhs, e, out):
-        """out = rhs - A_L e on level L."""
+    def residual(self, L, rhs, e, out, color=-1):
+        """out = rhs - A_L e on level L.  ``color`` = c >= 0: right after a zebra sweep whose
+        last half sweep solved the lines of the other colour (1 - c), whose residual is then
+        zero up to rounding (each line's equations hold exactly given its neighbour lines, of
+        colour c, which the half sweep did not change): computed on the lines of colour c only,
+        and set to 0 on the others.  Half the work of the full residual (test_reynolds checks
+        it against the full one)."""
         if L.yd:
-            (_residual_op_yd if L.par else _residual_op_yd_s)(L.B0, L.ym, L.yp, self.b, rhs, e, out)
+            (_residual_op_yd if L.par else _residual_op_yd_s)(L.B0, L.ym, L.yp, self.b, rhs, e, out, color)
         elif self.b == 1:
-            (_residual_op_tri if L.par else _residual_op_tri_s)(L.B0, L.Bm, L.Bp, rhs, e, out)
+            (_residual_op_tri if L.par else _residual_op_tri_s)(L.B0, L.Bm, L.Bp, rhs, e, out, color)
         else:
-            (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, out)
+            (_residual_op if L.par else _residual_op_s)(L.B0, L.Bm, L.Bp, self.b, rhs, e, out, color)
 
     def _smooth(self, L, rhs, e, order=(0, 1)):
         if L.yd:
@@ -1288,7 +1311,7 @@ class _Multigrid:
                 self._smooth(L, rhs, e)
             return
         self._smooth(L, rhs, e, (0, 1))
-        self.residual(L, rhs, e, L.res)
+        self.residual(L, rhs, e, L.res, 0)  # (the last half sweep solved the lines of colour 1)
         Lc = self.levels[l + 1]
         (_restrict if L.par else _restrict_s)(L.res, L.mask, Lc.rhs)
         Lc.e[...] = 0.0
@@ -1308,9 +1331,12 @@ class _Multigrid:
         if rn <= rtol * r0:
             return 0, rn / r0
         ratio = 1.0
+        # the cycle ends with a half sweep of colour 0 (post-smoothing), or of colour 1 on a
+        # single level (smoothing alone): the residual is nonzero on the other colour's lines
+        nz = 1 if len(self.levels) > 1 else 0
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
-            self.residual(L, rhs, e, L.res)
+            self.residual(L, rhs, e, L.res, nz)
             ratio = float(np.max(np.abs(L.res))) / r0
             if ratio <= rtol:
                 return c, ratio

@@ -185,9 +185,9 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     built = []  # the coarse flag of each multigrid set-up
     setup = R._Multigrid.setup
 
-    def spy(self, coarse=True, ydiag=False):
+    def spy(self, coarse=True):
         built.append(coarse)
-        return setup(self, coarse, ydiag)
+        return setup(self, coarse)
 
     monkeypatch.setattr(R._Multigrid, "setup", spy)
     kept = solve_reynolds(h2, dx, dy, -0.95, ISO, p_init_Pa=base.p_Pa, tol=1e-7)
@@ -201,27 +201,29 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
 
 
-def test_linear_solve_assembles_its_jacobian_once_per_newton_step(monkeypatch):
-    """A rigid iso-viscous solve (a linear problem) assembles the banded Jacobian once per
-    Newton step: not again in the iteration that finds it converged (its diagonal, for the
-    residual measure, is the first assembly's)."""
+def test_linear_solve_assembles_its_jacobian_once(monkeypatch):
+    """A rigid iso-viscous solve (a linear problem) assembles the banded Jacobian once (the
+    unmasked rows are kept apart from the masked operator of the multigrid), and masks it again
+    only when the active set changed."""
     from pistontribo_ros.core import reynolds as R
     h, dx, dy, _ = _skirt_film(60, 8)  # (serial kernels)
     assert h.size < R._PAR_MIN_NODES
-    calls = []
-    assemble = R._assemble_s
-
-    def spy(*a):
-        calls.append(1)
-        return assemble(*a)
-
-    monkeypatch.setattr(R, "_assemble_s", spy)
+    calls = {"_assemble_s": [], "_masked_copy_s": []}
+    for name in calls:
+        def spy(*a, _k=getattr(R, name), _c=calls[name]):
+            _c.append(a[0].copy() if _c is calls["_masked_copy_s"] else 1)  # (the fixed set)
+            return _k(*a)
+        monkeypatch.setattr(R, name, spy)
     res = solve_reynolds(h, dx, dy, -0.95, ISO, tol=1e-9, residual_tol=1e-9)
     assert res.success and res.nit >= 2
-    assert len(calls) == res.nit
+    assert len(calls["_assemble_s"]) == 1
+    masked = calls["_masked_copy_s"]
+    assert 1 <= len(masked) < res.nit  # (the last steps keep their active set)
+    assert all(not np.array_equal(a, b) for a, b in zip(masked, masked[1:]))
+    calls["_assemble_s"].clear()
     ref = solve_reynolds(h, dx, dy, -0.95, dataclasses.replace(ISO, compressible=True), tol=1e-9, residual_tol=1e-9)
     assert ref.success  # a compressible one is not linear: assembled in every iteration (and
-    assert len(calls) - res.nit >= ref.nit + 1  # its Poiseuille band for the line sweep per step)
+    assert len(calls["_assemble_s"]) >= 2 * ref.nit + 1  # its Poiseuille band for the line sweep per step)
 
 
 @pytest.mark.parametrize("elastic", [False, True])
@@ -610,6 +612,21 @@ def test_offset_column_on_the_region_columns_equals_the_whole_grid_difference(u,
         assert nz.min() == a
 
 
+def _mask_bands(fixed, b, B0, Bm, Bp):
+    """Take the fixed nodes out of a banded operator (line bands B0, couplings Bm, Bp to the
+    lines j - 1, j + 1, all (ny, nx, 2b + 1)), in place: identity rows on them, no coupling to
+    them from the free rows."""
+    ny, nx, nb = B0.shape
+    cols = np.arange(nx)[:, None] + np.arange(nb)[None, :] - b  # column of each band entry
+    inside = (cols >= 0) & (cols < nx)
+    colc = np.clip(cols, 0, nx - 1)
+    for j in range(ny):
+        for Bs, jj in ((B0, j), (Bm, j - 1), (Bp, j + 1)):
+            gone = ~inside | (fixed[jj][colc] if 0 <= jj < ny else True)
+            Bs[j][gone | fixed[j][:, None]] = 0.0
+        B0[j][fixed[j], b] = 1.0
+
+
 @pytest.mark.parametrize("serial", [False, True])
 def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     # b = 1 (rigid, incompressible) runs unrolled twins of the banded multigrid kernels: the
@@ -618,7 +635,7 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     from pistontribo_ros.core import reynolds as R
     sfx = "_s" if serial else ""
     k = {n: getattr(R, n + sfx) for n in ("_zebra_sweep", "_zebra_sweep_tri", "_residual_op", "_residual_op_tri",
-                                          "_factor_lines", "_apply_mask")}
+                                          "_factor_lines")}
     rng = np.random.default_rng(7)
     ny, nx, b = 11, 17, 1
     B0 = -rng.uniform(0.1, 1.0, (ny, nx, 3))
@@ -627,8 +644,7 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     B0[:, :, 1] = 4.0 + rng.uniform(0.0, 1.0, (ny, nx))
     fixed = rng.uniform(size=(ny, nx)) < 0.3
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    mask = np.zeros((ny, nx))
-    k["_apply_mask"](fixed, b, B0, Bm, Bp, mask)
+    _mask_bands(fixed, b, B0, Bm, Bp)
     W = np.zeros((ny, nx, 3))
     k["_factor_lines"](B0, b, W, np.zeros((ny, nx, 1)), np.zeros((ny, nx), dtype=np.int64),
                        np.zeros(ny, dtype=np.int64))
@@ -667,22 +683,30 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
     h = rng.uniform(1e-6, 2e-6, (ny, nx))
     r = b - 2 if b > 1 else 0
     K = rng.uniform(0.0, 1e-12, 2 * r + 1)
-    B0, Bm, Bp = (np.zeros((ny, nx, nb)) for _ in range(3))
+    B0u = np.zeros((ny, nx, nb))
+    ymu, ypu = np.zeros((ny, nx)), np.zeros((ny, nx))
     diag = np.zeros((ny, nx))
-    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, -0.9, 1e-5, 1e-3, 50.0, b, B0, Bm, Bp, diag)
-    off = [k for k in range(nb) if k != b]
-    assert not Bm[:, :, off].any() and not Bp[:, :, off].any() and Bm[1:-1, 1:-1, b].all()
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, -0.9, 1e-5, 1e-3, 50.0, b, B0u, ymu, ypu, diag)
+    # the y-flux of each interior node's faces to its neighbour lines, from the face conductances
+    np.testing.assert_allclose(ymu[1:-1, 1:-1], -Ayf[:-1, 1:-1] / 1e-3 ** 2, rtol=1e-14)
+    np.testing.assert_allclose(ypu[1:-1, 1:-1], -Ayf[1:, 1:-1] / 1e-3 ** 2, rtol=1e-14)
     fixed = rng.uniform(size=(ny, nx)) < 0.3
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    mask = np.zeros((ny, nx))
-    R._apply_mask(fixed, b, B0, Bm, Bp, mask)
+    # the masked copy equals the banded operator (centre y-entries) masked in place
+    B0, Bm, Bp = B0u.copy(), np.zeros((ny, nx, nb)), np.zeros((ny, nx, nb))
+    Bm[:, :, b], Bp[:, :, b] = ymu, ypu
+    _mask_bands(fixed, b, B0, Bm, Bp)
+    B0c, ym, yp, mask = np.full((ny, nx, nb), np.nan), *(np.full((ny, nx), np.nan) for _ in range(3))
+    R._masked_copy(fixed, b, B0u, ymu, ypu, B0c, ym, yp, mask)
+    np.testing.assert_array_equal(B0c, B0)
+    np.testing.assert_array_equal(ym, Bm[:, :, b])
+    np.testing.assert_array_equal(yp, Bp[:, :, b])
+    np.testing.assert_array_equal(mask, (~fixed).astype(float))
     W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
     Lm = np.zeros((ny, nx, b))
     piv = np.zeros((ny, nx), dtype=np.int64)
     ubw = np.zeros(ny, dtype=np.int64)
     R._factor_lines(B0, b, W, Lm, piv, ubw)
-    ym = np.ascontiguousarray(Bm[:, :, b])
-    yp = np.ascontiguousarray(Bp[:, :, b])
     sweep, res = (R._zebra_sweep_tri, R._residual_op_tri) if b == 1 else (R._zebra_sweep, R._residual_op)
     rhs = rng.standard_normal((ny, nx))
     for serial in (False, True):
@@ -724,11 +748,11 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
     R._assemble(rng.uniform(0.5, 2.0, (ny, nx - 1)), rng.uniform(0.5, 2.0, (ny - 1, nx)),
                 rng.uniform(800.0, 900.0, (ny, nx)), rng.uniform(0.0, 1e-7, (ny, nx)),
                 *(2 * [rng.uniform(1e-6, 2e-6, (ny, nx))]), rng.uniform(0.0, 1e-12, 2 * r + 1), r,
-                -0.9, 1e-5, 1e-3, 50.0, b, L0.B0, L0.Bm, L0.Bp, np.zeros((ny, nx)), b == 1)
+                -0.9, 1e-5, 1e-3, 50.0, b, L0.B0u, L0.ymu, L0.ypu, np.zeros((ny, nx)), b == 1)
     fixed = rng.uniform(size=(ny, nx)) < 0.2
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-    mg.setup(ydiag=True)
+    R._masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
+    mg.setup()
     assert len(mg.levels) >= 3 and L0.yd and mg.levels[1].Bm[:, :, [0, nb - 1]].any()
     for L in mg.levels:
         for par in (True, False):
@@ -746,41 +770,6 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
                 assert np.abs(full[1 - c::2]).max() <= 1e-12 * np.abs(full[c::2]).max()
 
 
-def test_multigrid_reads_the_bands_again_after_the_fine_operator_changed():
-    # solve_reynolds re-assembles the unmasked fine operator every Newton iteration and applies
-    # it (line-sweep update, active-set right-hand side) before the next setup: the fine kernels
-    # must not keep reading the centre-only copy of the previous masked operator
-    from pistontribo_ros.core import reynolds as R
-    rng = np.random.default_rng(5)
-    ny, nx = 7, 12
-    mg = R._Multigrid(ny, nx, 1)
-    L0 = mg.fine
-    L0.B0[...] = -rng.uniform(0.1, 1.0, (ny, nx, 3))
-    L0.B0[:, :, 1] = 5.0
-    L0.Bm[:, :, 1] = -rng.uniform(0.1, 1.0, (ny, nx))
-    L0.Bp[:, :, 1] = -rng.uniform(0.1, 1.0, (ny, nx))
-    L0.mask[...] = 1.0
-    mg.setup(ydiag=True)
-    rhs, e = rng.standard_normal((ny, nx)), rng.standard_normal((ny, nx))
-
-    def banded():
-        out = np.empty((ny, nx))
-        R._residual_op_tri(L0.B0, L0.Bm, L0.Bp, rhs, e, out)
-        return out
-
-    out = np.empty((ny, nx))
-    mg.residual(L0, rhs, e, out)
-    np.testing.assert_allclose(out, banded(), rtol=1e-13)
-    old = banded()
-    L0.Bm[:, :, 1] *= 2.0
-    mg.fine_changed()
-    mg.residual(L0, rhs, e, out)
-    np.testing.assert_allclose(out, banded(), rtol=1e-13)
-    mg.fine_changed(factored=True)  # the caller vouches the factored operator is current
-    mg.residual(L0, rhs, e, out)
-    np.testing.assert_allclose(out, old, rtol=1e-13)
-
-
 def test_fused_newton_kernels_equal_their_numpy_formulas():
     # b = 1 assembles the Poiseuille operator alone (pois_only: _assemble's Couette and
     # squeeze entries vanish without compressibility and deflection); the residual measure, the active set
@@ -792,8 +781,8 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx))
     rho = np.full((ny, nx), 850.0)
     h = rng.uniform(1e-6, 2e-6, (ny, nx))
-    gen = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
-    poi = [np.zeros((ny, nx, 3)) for _ in range(3)] + [np.zeros((ny, nx))]
+    gen = [np.zeros((ny, nx, 3))] + [np.zeros((ny, nx)) for _ in range(3)]
+    poi = [np.zeros((ny, nx, 3))] + [np.zeros((ny, nx)) for _ in range(3)]
     R._assemble(Axf, Ayf, rho, np.zeros((ny, nx)), h, h, np.zeros(1), 0, -0.9, 1e-5, 1e-3, 50.0, 1, *gen)
     R._assemble(Axf, Ayf, rho, np.zeros((ny, nx)), h, h, np.zeros(1), 0, -0.9, 1e-5, 1e-3, 50.0, 1, *poi, True)
     for a, t in zip(gen, poi):
@@ -895,8 +884,8 @@ def _dense(B0, Bm, Bp, b):
 def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial, ycentre):
     # coarse line J = fine line 2J, linear interpolation in y, no correction on fixed fine
     # nodes: the banded coarse operator equals P^T A P densely built; a coarse node left with
-    # no coupling is fixed (identity row).  ycentre: the y-couplings hold their centre entries
-    # only (the fine level as _assemble writes it) and only those products are taken
+    # no coupling is fixed (identity row).  ycentre: the y-couplings have their centre entries
+    # only (the fine level as _assemble writes it), given as (ny, nx, 1) (its ym, yp)
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(17 + b)
     ny, nx, nb = 9, 10, 2 * b + 1
@@ -910,7 +899,8 @@ def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial
     nyc = (ny - 1) // 2 + 1
     C0, Cm, Cp = (np.zeros((nyc, nx, nb)) for _ in range(3))
     maskc = np.zeros((nyc, nx))
-    (R._galerkin_s if serial else R._galerkin)(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre)
+    ys = (np.ascontiguousarray(Bm[:, :, b:b + 1]), np.ascontiguousarray(Bp[:, :, b:b + 1])) if ycentre else (Bm, Bp)
+    (R._galerkin_s if serial else R._galerkin)(B0, *ys, mask, b, C0, Cm, Cp, maskc, ycentre)
     P = np.zeros((ny * nx, nyc * nx))
     for j in range(ny):
         for i in range(nx):
@@ -948,11 +938,11 @@ def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     mg = R._Multigrid(ny, nx, b)
     L0 = mg.fine
     diag = np.zeros((ny, nx))
-    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0u, L0.ymu, L0.ypu, diag)
     fixed = rng.uniform(size=(ny, nx)) < 0.2
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-    mg.setup(ydiag=True)
+    R._masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
+    mg.setup()
     rhs = rng.standard_normal((ny, nx)) * (~fixed)
     x = np.empty((ny, nx))
     p = rng.uniform(0.0, 1e6, (ny, nx))
@@ -1098,11 +1088,11 @@ def test_newton_operator_is_the_jacobian_of_the_elastic_piezoviscous_residual(se
     mg = R._Multigrid(ny, nx, b)
     L0 = mg.fine
     diag = np.zeros((ny, nx))
-    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag)
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0u, L0.ymu, L0.ypu, diag)
     fixed = np.zeros((ny, nx), dtype=bool)
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
-    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-    mg.setup(ydiag=True)
+    R._masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
+    mg.setup()
     A = rho * h ** 3 / (12 * eta)
     dln = drho / rho
     op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p0, h, A, dln), par=not serial)
@@ -1135,12 +1125,12 @@ def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=False, single=False):
     h = rng.uniform(1e-6, 2e-6, (ny, nx))
     mg = R._Multigrid(ny, nx, b)
     L0 = mg.fine
-    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, np.zeros((ny, nx)))
+    R._assemble(Axf, Ayf, rho, drho, h, h, K, r, u, dx, dy, dtinv, b, L0.B0u, L0.ymu, L0.ypu, np.zeros((ny, nx)))
     fixed = np.zeros((ny, nx), dtype=bool)
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
     fixed[2:4, 70:] = True  # a cavitated zone
-    R._apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-    mg.setup(ydiag=True)
+    R._masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
+    mg.setup()
     p = 1e6 * np.outer(np.sin(np.linspace(0.0, np.pi, ny)), np.sin(np.linspace(0.0, np.pi, nx)))
     A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-16  # node conductances of the same film
     op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, drho / rho), par=par,

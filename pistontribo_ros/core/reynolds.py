@@ -442,20 +442,19 @@ def _gal_acc(C, Bs, mj, mjp, ww, nx, b):
 
 @njit(cache=True)
 def _gal_acc_centre(C, Bs, mj, mjp, ww, nx, b):
-    """_gal_acc for a coupling Bs with its centre entry only (the others exact zeros)."""
+    """_gal_acc for a y-coupling Bs of one entry per node (the fine level's ym, yp as (nx, 1))."""
     for i in range(nx):
         mi = mj[i] * ww
         if mi != 0.0:
-            C[i, b] += Bs[i, b] * mi * mjp[i]
+            C[i, b] += Bs[i, 0] * mi * mjp[i]
 
 
 @njit(cache=True, parallel=True)
 def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
     """Coarse operator R A P for linear interpolation in y (coarse line J = fine line 2J),
     P weighted by the fine mask (fixed fine nodes receive no correction); a coarse node with
-    no coupling left is fixed (identity row, maskc = 0).  ``ycentre``: Bm and Bp hold their
-    centre entries only (the fine level as _assemble writes it), whose products alone are
-    then taken (the same coarse operator: 2/3 of the fine level's products are with them)."""
+    no coupling left is fixed (identity row, maskc = 0).  ``ycentre``: Bm and Bp are (ny, nx, 1),
+    the fine level's y-coupling of one coefficient per node (ym, yp: see _assemble)."""
     nyf, nx, nb = B0.shape
     nyc = C0.shape[0]
     for J in prange(nyc):
@@ -769,8 +768,10 @@ def _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp, diag, pois_only=False):
-    """Unmasked EIN Jacobian rows of the interior nodes (identity rows on the edges).
+def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp, diag, pois_only=False):
+    """Unmasked EIN Jacobian rows of the interior nodes (identity rows on the edges): the line
+    bands B0 and the coupling to lines j - 1, j + 1, which is the Poiseuille y-flux alone (the
+    EIN near field and the Couette stencil run along x): one coefficient each, ym and yp.
 
     ``pois_only``: the Poiseuille operator alone - the whole Jacobian when the Couette and
     squeeze terms have no pressure derivative (rigid, incompressible: drho = 0, K = 0)."""
@@ -784,8 +785,8 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp,
         for i in range(nx):
             for k in range(nb):
                 B0[j, i, k] = 0.0
-                Bm[j, i, k] = 0.0
-                Bp[j, i, k] = 0.0
+            ym[j, i] = 0.0
+            yp[j, i] = 0.0
             if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
                 B0[j, i, b] = 1.0
                 diag[j, i] = 1.0
@@ -793,8 +794,8 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, Bm, Bp,
             B0[j, i, b] += (Axf[j, i] + Axf[j, i - 1]) * idx2 + (Ayf[j, i] + Ayf[j - 1, i]) * idy2
             B0[j, i, b + 1] -= Axf[j, i] * idx2
             B0[j, i, b - 1] -= Axf[j, i - 1] * idx2
-            Bp[j, i, b] -= Ayf[j, i] * idy2
-            Bm[j, i, b] -= Ayf[j - 1, i] * idy2
+            yp[j, i] = -Ayf[j, i] * idy2
+            ym[j, i] = -Ayf[j - 1, i] * idy2
             if pois_only:
                 diag[j, i] = B0[j, i, b]
                 continue
@@ -896,7 +897,10 @@ def _take_step(p, dp, om, pcav, amb, interior, fixed, keep, p_new, rows):
 
 
 @njit(cache=True, parallel=True)
-def _apply_mask(fixed, b, B0, Bm, Bp, mask):
+def _masked_copy(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask):
+    """B0, ym, yp = the unmasked rows B0u, ymu, ypu (_assemble) with the fixed nodes taken out:
+    identity rows on them, and no coupling to them from the free rows; mask = 1 on the free
+    nodes, 0 on the fixed ones."""
     ny, nx, nb = B0.shape
     for j in prange(ny):
         for i in range(nx):
@@ -904,24 +908,16 @@ def _apply_mask(fixed, b, B0, Bm, Bp, mask):
                 mask[j, i] = 0.0
                 for k in range(nb):
                     B0[j, i, k] = 0.0
-                    Bm[j, i, k] = 0.0
-                    Bp[j, i, k] = 0.0
                 B0[j, i, b] = 1.0
+                ym[j, i] = 0.0
+                yp[j, i] = 0.0
                 continue
             mask[j, i] = 1.0
             for k in range(nb):
                 col = i + k - b
-                if col < 0 or col >= nx:
-                    B0[j, i, k] = 0.0
-                    Bm[j, i, k] = 0.0
-                    Bp[j, i, k] = 0.0
-                    continue
-                if fixed[j, col]:
-                    B0[j, i, k] = 0.0
-                if j == 0 or fixed[j - 1, col]:
-                    Bm[j, i, k] = 0.0
-                if j == ny - 1 or fixed[j + 1, col]:
-                    Bp[j, i, k] = 0.0
+                B0[j, i, k] = B0u[j, i, k] if col >= 0 and col < nx and not fixed[j, col] else 0.0
+            ym[j, i] = ymu[j, i] if j > 0 and not fixed[j - 1, i] else 0.0
+            yp[j, i] = ypu[j, i] if j < ny - 1 and not fixed[j + 1, i] else 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -992,11 +988,11 @@ def _bs_line(a, d, c, q, free, z):
 
 
 @njit(cache=True, parallel=True)
-def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
+def _lcp_lines(B0, ym, yp, F, p, pcav, free_ok, up_high, color, dP):
     """Projected x-line relaxation of the linearised complementarity problem (tridiagonal
     line Jacobian, b = 1) on the lines j = color, color + 2, ... (in parallel).
 
-    Line j solves ``z >= 0, G(z) = F_j + B0_j (z - z0) + Bm_j dP_{j-1} + Bp_j dP_{j+1} >= 0,
+    Line j solves ``z >= 0, G(z) = F_j + B0_j (z - z0) + ym_j dP_{j-1} + yp_j dP_{j+1} >= 0,
     z G(z) = 0`` for z = p + dP - pcav (nodes with ``free_ok`` False keep dP = 0) by the
     Brennan-Schwartz projected Thomas algorithm: elimination from the upstream end of the
     line (``up_high``: u < 0, upstream at high x), back-substitution from the downstream end
@@ -1021,13 +1017,10 @@ def _lcp_lines(B0, Bm, Bp, F, p, pcav, free_ok, up_high, color, dP):
                 q[i] = z0
                 continue
             g = F[j, i]
-            for k in range(3):
-                col = i + k - 1
-                if col >= 0 and col < nx:
-                    if j > 0:
-                        g += Bm[j, i, k] * dP[j - 1, col]
-                    if j < ny - 1:
-                        g += Bp[j, i, k] * dP[j + 1, col]
+            if j > 0:
+                g += ym[j, i] * dP[j - 1, i]
+            if j < ny - 1:
+                g += yp[j, i] * dP[j + 1, i]
             a[i] = B0[j, i, 0] if i > 0 else 0.0
             d[i] = B0[j, i, 1]
             c[i] = B0[j, i, 2] if i < nx - 1 else 0.0
@@ -1182,7 +1175,7 @@ _factor_lines_s = _serial_twin(_factor_lines)
 _faces_s = _serial_twin(_faces)
 _residual_s = _serial_twin(_residual)
 _assemble_s = _serial_twin(_assemble)
-_apply_mask_s = _serial_twin(_apply_mask)
+_masked_copy_s = _serial_twin(_masked_copy)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
 _apply_dh_s = _serial_twin(_apply_dh)
@@ -1201,16 +1194,34 @@ _residual_op_yd_s = _serial_twin(_residual_op_yd)
 
 
 class _Level:
+    """One multigrid level: the operator's line bands B0 and its couplings Bm, Bp to the lines
+    j - 1, j + 1, masked (identity rows on the fixed nodes, mask = 0 there), and the lines'
+    factors.  The fine level (``fine``) couples its lines by one coefficient per node, ym and
+    yp (the assembled Jacobian's Poiseuille y-flux, see _assemble), and also holds the unmasked
+    rows (B0u, ymu, ypu) that _assemble writes and _masked_copy masks into B0, ym, yp; Bm, Bp
+    are then (ny, nx, 1) views of ym, yp (for _galerkin).  Galerkin coarse levels have full
+    (2b + 1)-bands in Bm, Bp."""
     __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
-                 "yd")
+                 "yd", "B0u", "ymu", "ypu")
 
-    def __init__(self, ny, nx, b):
+    def __init__(self, ny, nx, b, fine=False):
         nb = 2 * b + 1
         self.ny = ny
         self.par = ny * nx >= _PAR_MIN_NODES
         self.B0 = np.zeros((ny, nx, nb))
-        self.Bm = np.zeros((ny, nx, nb))
-        self.Bp = np.zeros((ny, nx, nb))
+        self.yd = fine
+        if fine:
+            self.ym = np.zeros((ny, nx))
+            self.yp = np.zeros((ny, nx))
+            self.Bm = self.ym.reshape(ny, nx, 1)
+            self.Bp = self.yp.reshape(ny, nx, 1)
+            self.B0u = np.zeros((ny, nx, nb))
+            self.ymu = np.zeros((ny, nx))
+            self.ypu = np.zeros((ny, nx))
+        else:
+            self.Bm = np.zeros((ny, nx, nb))
+            self.Bp = np.zeros((ny, nx, nb))
+            self.ym = self.yp = self.B0u = self.ymu = self.ypu = None
         self.mask = np.zeros((ny, nx))
         # factors of each line: Thomas (sub-diagonal, 1 / pivot, modified super-diagonal) when
         # b = 1, else banded LU with partial pivoting (band + fill)
@@ -1221,9 +1232,6 @@ class _Level:
         self.rhs = np.zeros((ny, nx))
         self.e = np.zeros((ny, nx))
         self.res = np.zeros((ny, nx))
-        self.ym = None  # centre-only y-coupling (Bm[:, :, b], Bp[:, :, b]), used while yd, see setup
-        self.yp = None
-        self.yd = False
 
 
 class _Multigrid:
@@ -1231,7 +1239,7 @@ class _Multigrid:
 
     def __init__(self, ny, nx, b, min_lines=3):
         self.b = b
-        self.levels = [_Level(ny, nx, b)]
+        self.levels = [_Level(ny, nx, b, fine=True)]
         n = ny
         while n > min_lines:
             n = (n - 1) // 2 + 1
@@ -1241,27 +1249,18 @@ class _Multigrid:
     def fine(self):
         return self.levels[0]
 
-    def setup(self, coarse=True, ydiag=False):
-        """Factor the fine level (B0, Bm, Bp, mask already filled) and build the coarse ones
+    def setup(self, coarse=True):
+        """Factor the fine level (B0, ym, yp, mask already masked) and build the coarse ones
         (``coarse=False`` keeps the previous coarse levels: a slightly stale coarse operator
-        only slows the correction, the fine level defines the solution).  ``ydiag``: the fine
-        Bm, Bp hold their centre entries only (as _assemble writes them); the fine sweeps and
-        residuals then read those alone, until ``fine_changed``."""
+        only slows the correction, the fine level defines the solution)."""
         b = self.b
         L0 = self.levels[0]
         (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
-        if ydiag:
-            if L0.ym is None:
-                L0.ym = np.empty(L0.mask.shape)
-                L0.yp = np.empty(L0.mask.shape)
-            L0.ym[...] = L0.Bm[:, :, b]
-            L0.yp[...] = L0.Bp[:, :, b]
-        L0.yd = bool(ydiag)
         if not coarse:
             return
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
             (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask,
-                                                   lf is L0 and bool(ydiag))
+                                                   lf.yd)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv, lc.ubw)
 
     def smooth_fine(self, rhs, e):
@@ -1269,11 +1268,10 @@ class _Multigrid:
         e[...] = 0.0
         self._smooth(self.levels[0], rhs, e, (0, 1))
 
-    def fine_changed(self, factored=False):
-        """The fine B0, Bm, Bp were rewritten: the fine kernels read the bands again, unless
-        ``factored`` (they hold the operator of the last setup again)."""
+    def residual_unmasked(self, rhs, e, out):
+        """out = rhs - A e with the fine level's unmasked rows (B0u, ymu, ypu)."""
         L0 = self.levels[0]
-        L0.yd = factored and L0.ym is not None
+        (_residual_op_yd if L0.par else _residual_op_yd_s)(L0.B0u, L0.ymu, L0.ypu, self.b, rhs, e, out, -1)
 
     def residual(self, L, rhs, e, out, color=-1):
         """out = rhs - A_L e on level L.  ``color`` = c >= 0: right after a zebra sweep whose
@@ -1659,7 +1657,7 @@ class _CoarseElastic:
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
         self.Py, self.PyT, self.Px, self.PxT = _sparse_hats(_hat_matrix(ny, yc), _hat_matrix(nx, xc))
-        self.free = L0.mask  # rewritten in place by _apply_mask: the hats follow the free set
+        self.free = L0.mask  # rewritten in place by _masked_copy: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
         ones = np.ones((ny, nx))
         Rw = self.restrict(ones, masked=False)
@@ -2186,7 +2184,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_faces = _faces if par else _faces_s
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s
-    k_apply_mask = _apply_mask if par else _apply_mask_s
+    k_masked_copy = _masked_copy if par else _masked_copy_s
     k_source = _source if par else _source_s
     k_front_extend = _front_extend if par else _front_extend_s
     k_apply_dh = _apply_dh if par else _apply_dh_s
@@ -2201,7 +2199,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     dP = np.zeros((ny, nx)) if line_lcp else None
     band_sweep = not line_lcp and _BAND_SWEEP  # banded: the sweep predicts the free set (below)
     dPb = np.zeros((ny, nx)) if band_sweep else None
-    pois_t = (np.zeros((ny, nx, 3)), np.zeros((ny, nx, 3)), np.zeros((ny, nx, 3)), np.zeros((ny, nx))) \
+    pois_t = (np.zeros((ny, nx, 3)), np.zeros((ny, nx)), np.zeros((ny, nx)), np.zeros((ny, nx))) \
         if band_sweep else None
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
@@ -2264,9 +2262,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     M_last = None  # Schur matrix (dload/doffset) of the last bordered system
     res_norm = math.inf
 
-    def assemble():  # the EIN Jacobian's bands and diagonal at the current iterate (h, rho, K, ...)
-        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0, L0.Bm, L0.Bp, diag, b == 1)
-        mg.fine_changed()  # unmasked rows: the banded kernels until the next setup
+    def assemble():  # the EIN Jacobian's unmasked rows and diagonal at the current iterate (h, rho, K, ...)
+        k_assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, L0.B0u, L0.ymu, L0.ypu, diag, b == 1)
 
     for it in range(max_iter + 1):
         # ----- state at the current iterate (a linear problem's film, density, viscosity and
@@ -2312,10 +2309,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
         # b = 1 (rigid, incompressible): the Couette and squeeze terms have no pressure derivative.
-        # A linear problem's Jacobian does not change with p: its diagonal (diag, for the residual
-        # measure below) is that of the first assembly, and the bands are assembled again (the
-        # last set-up masked them) only once an iteration goes on to a step - not in the
-        # iteration that finds the solve converged (~5 ms of a 190 ms rigid 1800x180 solve).
+        # A linear problem's Jacobian does not change with p: assembled once (the unmasked rows
+        # are kept apart from the masked operator of the multigrid).
         if not (linear and it > 0):
             assemble()
         # The semismooth rule and the residual measure scale F by the diagonal of the EIN
@@ -2382,8 +2377,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             prev_merit = math.inf
             continue
         nit += 1
-        if linear and it > 0:  # (see above)
-            assemble()
         # ----- projected x-line sweep (tridiagonal line Jacobian): the Reynolds boundary of each
         # line moves to where the linearised line problem puts it, in one sweep - the pointwise
         # active-set rule frees one node per line and iteration (a diverging, nearly parallel
@@ -2393,10 +2386,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if line_lcp:
             dP.fill(0.0)
             for color in (0, 1):
-                k_lcp_lines(L0.B0, L0.Bm, L0.Bp, F, p, pcav, interior, u < 0.0, color, dP)
+                k_lcp_lines(L0.B0u, L0.ymu, L0.ypu, F, p, pcav, interior, u < 0.0, color, dP)
             ps = p + dP
             Fs = np.empty_like(F)
-            mg.residual(L0, F, -dP, Fs)
+            mg.residual_unmasked(F, -dP, Fs)
         # ----- active set of the semismooth Newton step
         fixed = np.empty((ny, nx), dtype=bool)
         dpA = np.empty((ny, nx))
@@ -2457,13 +2450,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             fixed &= ~release
             dpA[release] = 0.0
         if np.any(dpA):
-            mg.residual(L0, -Fs, dpA, rhs)
+            mg.residual_unmasked(-Fs, dpA, rhs)
         else:
             np.negative(Fs, out=rhs)
         np.copyto(rhs, 0.0, where=fixed)
-        # _assemble rewrote the unmasked rows: mask them every iteration (the multigrid
-        # smooths and computes residuals with the masked operator).  A linear problem
-        # (constant coefficients) keeps its factorisation when the active set is unchanged.
+        # The multigrid smooths and computes residuals with the masked operator: a copy of the
+        # unmasked rows with the fixed nodes taken out, made again whenever they or the active
+        # set change.  A linear problem (constant coefficients) with the active set of the last
+        # iteration keeps that copy and its factorisation.
         # Rigid: the coarse levels of the last full set-up are kept while the active set has
         # moved by at most _MG_KEEP of the nodes since then (the fine level, which defines the
         # solution, is always refactored): the warm bench solves move 0.03-0.05 % in their second
@@ -2473,13 +2467,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # change 1.8-2.6 % of the nodes: 12 instead of 7.)  Elastic solves rebuild them: their
         # operator changes with the pressure too, and kept coarse levels cost the ring-pack
         # solve of the paper mesh's first lead-in state 3 more GMRES iterations and 4 s more.
-        k_apply_mask(fixed, b, L0.B0, L0.Bm, L0.Bp, L0.mask)
-        if linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev):
-            mg.fine_changed(factored=True)
-        else:
+        if not (linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)):
+            k_masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
             keep = (rigid and fixed_setup is not None
                     and np.count_nonzero(fixed != fixed_setup) <= _MG_KEEP * fixed.size)
-            mg.setup(coarse=not keep, ydiag=True)  # (_assemble couples the y-neighbours by their centre entries only)
+            mg.setup(coarse=not keep)
             if not keep:
                 fixed_setup = fixed
         fixed_prev = fixed

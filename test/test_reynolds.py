@@ -770,6 +770,19 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
                 assert np.abs(full[1 - c::2]).max() <= 1e-12 * np.abs(full[c::2]).max()
 
 
+def test_row_max_abs_kernel_equals_numpy_and_keeps_nan():
+    from pistontribo_ros.core import reynolds as R
+    a = np.random.default_rng(2).standard_normal((7, 30))
+    rows = np.empty(7)
+    for k in (R._max_abs_rows, R._max_abs_rows_s):
+        k(a, rows)
+        np.testing.assert_array_equal(rows, np.abs(a).max(axis=1))
+        b = a.copy()
+        b[3, 4] = np.nan  # (a NaN residual must not read as converged)
+        k(b, rows)
+        assert np.isnan(rows[3]) and np.array_equal(np.delete(rows, 3), np.delete(np.abs(a).max(axis=1), 3))
+
+
 def test_fused_newton_kernels_equal_their_numpy_formulas():
     # b = 1 assembles the Poiseuille operator alone (pois_only: _assemble's Couette and
     # squeeze entries vanish without compressibility and deflection); the residual measure, the active set

@@ -387,6 +387,22 @@ def _zebra_sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e, color):
             e[j, i] = x[i]
 
 
+@njit(cache=True, parallel=True)
+def _max_abs_rows(a, rows):
+    """rows[j] = max |a[j, :]| (NaN propagates), without numpy's temporary |a|."""
+    ny, nx = a.shape
+    for j in prange(ny):
+        m = 0.0
+        for i in range(nx):
+            v = abs(a[j, i])
+            if v > m:
+                m = v
+            elif v != v:
+                m = v
+                break
+        rows[j] = m
+
+
 @njit(cache=True)
 def _other_colour(out, j, color):
     """True (and line j of out zeroed) if ``color`` >= 0 and line j is not of that colour."""
@@ -1191,6 +1207,7 @@ _phi_rows_s = _serial_twin(_phi_rows)
 _active_set_s = _serial_twin(_active_set)
 _take_step_s = _serial_twin(_take_step)
 _residual_op_yd_s = _serial_twin(_residual_op_yd)
+_max_abs_rows_s = _serial_twin(_max_abs_rows)
 
 
 class _Level:
@@ -1322,7 +1339,14 @@ class _Multigrid:
         (cycles, ratio to ref)."""
         L = self.levels[0]
         e[...] = 0.0
-        rn = float(np.max(np.abs(rhs)))
+        rows = np.empty(L.ny)
+        k_max = _max_abs_rows if L.par else _max_abs_rows_s
+
+        def max_abs(a):
+            k_max(a, rows)
+            return float(rows.max())
+
+        rn = max_abs(rhs)
         if rn == 0.0:
             return 0, 0.0
         r0 = rn if ref is None else max(float(ref), rn)
@@ -1335,7 +1359,7 @@ class _Multigrid:
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
             self.residual(L, rhs, e, L.res, nz)
-            ratio = float(np.max(np.abs(L.res))) / r0
+            ratio = max_abs(L.res) / r0
             if ratio <= rtol:
                 return c, ratio
         return max_cycles, ratio

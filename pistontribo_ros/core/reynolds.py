@@ -115,6 +115,8 @@ few lines, whose deflection reaches the own and the neighbour lines alike.  Its 
 for the rest of the solve and rebuilt after a GMRES solve that again took 6 iterations once
 the free set has moved by more than 1 % of the nodes since the build (``bench/solver.py``
 elastic 1800x180: 73 -> 37 GMRES iterations, 8.5 -> 6.8 s; a 2821-hat LU costs 0.55 s there).
+Its fine part is a symmetric pair of zebra x-line sweeps of J_EIN, not the V-cycle below: the
+error the line solves leave is smooth along x and y, which the coarse hats carry.
 The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
@@ -1280,10 +1282,13 @@ class _Multigrid:
                                                    lf.yd)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv, lc.ubw)
 
-    def smooth_fine(self, rhs, e):
-        """e = one zebra x-line Gauss-Seidel sweep of the fine level, from e = 0."""
+    def smooth_fine(self, rhs, e, symmetric=False):
+        """e = one zebra x-line Gauss-Seidel sweep of the fine level, from e = 0 (``symmetric``:
+        followed by one in the reverse colour order)."""
         e[...] = 0.0
         self._smooth(self.levels[0], rhs, e, (0, 1))
+        if symmetric:
+            self._smooth(self.levels[0], rhs, e, (1, 0))
 
     def residual_unmasked(self, rhs, e, out):
         """out = rhs - A e with the fine level's unmasked rows (B0u, ymu, ypu)."""
@@ -1663,8 +1668,15 @@ class _CoarseElastic:
     (off the exact matrix by 12 % of its far part in Frobenius norm at 450x45; the same
     iteration counts as with the exact one).  The
     conductance term of the Newton operator is left out (it did not change the counts).
-    Preconditioner (multiplicative): ``z1 = P Jc^-1 R v, z = z1 + V(v - J z1)`` - one more
-    Newton-operator product per GMRES iteration.  Used with the near-field-only EIN (ein_far =
+    Preconditioner (multiplicative): ``z1 = P Jc^-1 R v, z = z1 + S(v - J z1)`` - one more
+    Newton-operator product per GMRES iteration.  S is a symmetric pair of zebra x-line sweeps
+    of J_EIN's fine level, not a V-cycle of its y-semicoarsened levels: the error the x-line
+    solves leave is smooth in y and along x (an x-rough one is solved on its line), which this
+    coarse space carries, and the V-cycle's own coarse levels cost ~2/3 of its 29 ms at
+    1800x180.  Bench-like warm 1800x180 solves (+-20 nm): 5 / 25 and 4 / 20 Newton / GMRES
+    iterations with the V-cycle, 4 / 17 and 5 / 22 with the sweeps, 2.21 -> 1.59 s (medians of
+    4, /tmp/s22/pre.py); a single sweep: 4 / 19 and 5 / 24, about as fast; the V-cycle cut to
+    2 or 3 levels: 5 / 25 and 4 / 20-21, no faster.  Used with the near-field-only EIN (ein_far =
     0) alone: with the far field lumped on the EIN diagonal, GMRES stagnated (solve_reynolds)."""
 
     def __init__(self, mg, op, factor=True):
@@ -1769,13 +1781,12 @@ class _CoarseElastic:
         out *= self.free
 
     def precondition(self, v, z):
-        """z = P Jc^-1 R v + V(v - J P Jc^-1 R v) (one V-cycle of J_EIN)."""
+        """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
         y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
         self.prolong(y, z)
         self.op(z, self.t)
         np.subtract(v, self.t, out=self.t)
-        self.e[...] = 0.0
-        self.mg.vcycle(0, self.t, self.e)
+        self.mg.smooth_fine(self.t, self.e, symmetric=True)
         z += self.e
 
 
@@ -1783,8 +1794,8 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
     """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
     :class:`_NewtonOperator`), bordered by the floating offsets when ``border`` (a
     :class:`_Border`; its ``dc`` receives their step).  Preconditioner: one multigrid V-cycle
-    of J_EIN (completed by the border's block-LU step), two-level with ``coarse`` (a
-    :class:`_CoarseElastic`).  ``make_coarse``: a callable returning one, called when the
+    of J_EIN (completed by the border's block-LU step), or with ``coarse`` (a
+    :class:`_CoarseElastic`) its two-level one.  ``make_coarse``: a callable returning one, called when the
     solve without has reached ``coarse_after`` iterations; the remaining iterations use it (the
     flexible variant keeps each iteration's preconditioned vector, so the preconditioner may
     change between iterations).

@@ -1070,7 +1070,8 @@ def _dh_node(dh, rho, j, i, nx, u, dx, dtinv, ms, ws):
 
 @njit(cache=True, parallel=True)
 def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
-    """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only."""
+    """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only.  (The
+    solver runs it fused in _newton_tail; test_reynolds builds its reference Jacobian with it.)"""
     ny, nx = dh.shape
     for j in prange(ny):
         ms = np.empty(3, dtype=np.int64)
@@ -1125,6 +1126,7 @@ def _conv_node(v, K, r, j, i, nx):
 
 @njit(cache=True, parallel=True)
 def _line_conv(v, K, r, out):
+    """out = K_EIN * v along each x-line.  (Fused in _newton_tail; the tests' reference.)"""
     ny, nx = v.shape
     for j in prange(ny):
         for i in range(nx):
@@ -1196,9 +1198,7 @@ _assemble_s = _serial_twin(_assemble)
 _masked_copy_s = _serial_twin(_masked_copy)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
-_apply_dh_s = _serial_twin(_apply_dh)
 _apply_dcoef_s = _serial_twin(_apply_dcoef)
-_line_conv_s = _serial_twin(_line_conv)
 _dcoef_input_s = _serial_twin(_dcoef_input)
 _newton_tail_s = _serial_twin(_newton_tail)
 _lcp_lines_s = _serial_twin(_lcp_lines)
@@ -2222,8 +2222,6 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_masked_copy = _masked_copy if par else _masked_copy_s
     k_source = _source if par else _source_s
     k_front_extend = _front_extend if par else _front_extend_s
-    k_apply_dh = _apply_dh if par else _apply_dh_s
-    k_line_conv = _line_conv if par else _line_conv_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
     k_phi_rows = _phi_rows if par else _phi_rows_s
     k_active_set = _active_set if par else _active_set_s

@@ -753,6 +753,8 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
     fixed[:, 0] = fixed[:, -1] = fixed[0, :] = fixed[-1, :] = True
     R._masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
     mg.setup()
+    assert mg.coarse_stale  # (built by the first V-cycle that needs them)
+    mg._build_coarse()
     assert len(mg.levels) >= 3 and L0.yd and mg.levels[1].Bm[:, :, [0, nb - 1]].any()
     for L in mg.levels:
         for par in (True, False):

@@ -1263,20 +1263,29 @@ class _Multigrid:
         while n > min_lines:
             n = (n - 1) // 2 + 1
             self.levels.append(_Level(n, nx, b))
+        self.coarse_stale = True  # (set-up by setup and the first V-cycle after it)
 
     @property
     def fine(self):
         return self.levels[0]
 
     def setup(self, coarse=True):
-        """Factor the fine level (B0, ym, yp, mask already masked) and build the coarse ones
-        (``coarse=False`` keeps the previous coarse levels: a slightly stale coarse operator
-        only slows the correction, the fine level defines the solution)."""
+        """Factor the fine level (B0, ym, yp, mask already masked) and mark the coarse ones for
+        a rebuild from it, done by the first V-cycle that needs them (``coarse=False`` keeps the
+        previous coarse levels: a slightly stale coarse operator only slows the correction, the
+        fine level defines the solution).  Lazily: an elastic Newton system preconditioned by
+        the two-level correction (_CoarseElastic: fine sweeps only) runs no V-cycle, and its
+        Galerkin products and coarse factors were a tenth of a warm 1800x180 solve."""
         b = self.b
         L0 = self.levels[0]
         (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
-        if not coarse:
-            return
+        if coarse:
+            self.coarse_stale = True
+
+    def _build_coarse(self):
+        """The Galerkin coarse levels of the fine level as it is now, factorised."""
+        b = self.b
+        self.coarse_stale = False
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
             (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask,
                                                    lf.yd)
@@ -1325,6 +1334,8 @@ class _Multigrid:
             k(L.W, L.Lm, L.piv, L.ubw, L.Bm, L.Bp, self.b, rhs, e, c)
 
     def vcycle(self, l, rhs, e):
+        if l == 0 and self.coarse_stale:
+            self._build_coarse()
         L = self.levels[l]
         if l == len(self.levels) - 1:
             for _ in range(2 if L.ny <= 3 else 6):

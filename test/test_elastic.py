@@ -42,6 +42,43 @@ def test_single_precision_product_matches_double(shape):
     assert 0.0 < err <= 2e-6  # (0 < : the single path does run in single precision)
 
 
+def test_coarse_x_deflection_is_second_order_where_smooth_and_bounded_at_an_edge():
+    # _deflect_coarse_t (the two-level preconditioner's product in the Reynolds solver): forces
+    # lumped by linear weights onto every c-th node, deflected on that grid, interpolated back.
+    # Both steps are trapezoid-like: O((c dx)^2 w'') where p is smooth, so doubling c quadruples
+    # the error (measured 1.0e-4, 4.3e-4, 1.7e-3 of max |w| at c = 4, 8, 16).  At a pressure
+    # edge the lumping moves the edge's force by up to c dx / 2: first order there (3.0e-3,
+    # 6.0e-3, 9.1e-3).  c = 1 is the single-precision deflection itself.
+    nx, ny, dx, dy = 601, 40, 28e-6, 0.77e-3
+    el = ElasticInfluence(nx, ny, dx, dy, E)
+    x = np.arange(nx)[None, :] / (nx - 1)
+    y = np.arange(ny)[:, None] / (ny - 1)
+    smooth = 1e7 * np.sin(np.pi * x) ** 2 * np.sin(np.pi * y) ** 2
+    edge = smooth * (x < 0.6)
+
+    def err(p, c):
+        w, wc = np.empty((ny, nx)), np.empty((ny, nx))
+        el._deflect_t(p, w)
+        el._deflect_coarse_t(p, wc, c)
+        return np.abs(wc - w).max() / np.abs(w).max()
+
+    e = {c: err(smooth, c) for c in (4, 8, 16)}
+    assert 3.0 <= e[8] / e[4] <= 5.0 and 3.0 <= e[16] / e[8] <= 5.0
+    assert e[8] <= 1e-3
+    for c in (4, 8, 16):
+        assert err(edge, c) <= 1e-3 * c
+    w32, w1 = np.empty((ny, nx)), np.empty((ny, nx))
+    el._deflect_t(edge, w32, single=True)
+    el._deflect_coarse_t(edge, w1, 1)
+    np.testing.assert_array_equal(w1, w32)
+    # a node count that is no multiple of c (the last coarse node lies beyond the grid)
+    el2 = ElasticInfluence(598, ny, dx, dy, E)
+    w, wc = np.empty((ny, 598)), np.empty((ny, 598))
+    el2._deflect_t(smooth[:, :598], w)
+    el2._deflect_coarse_t(smooth[:, :598], wc, 7)
+    assert np.abs(wc - w).max() <= 1e-3 * np.abs(w).max()
+
+
 def test_uniform_rectangle_centre_deflection_closed_form():
     # a block of 2m+1 x 2n+1 patches is exactly a 2a x 2b rectangle: superposition is exact
     m, n, dx, dy = 6, 4, 1e-4, 3e-4

@@ -1391,6 +1391,31 @@ def test_two_level_preconditioner_smooths_the_fine_level_without_a_v_cycle(monke
     np.testing.assert_allclose(sweeps.p_Pa, vc.p_Pa, rtol=0, atol=5e-5 * float(vc.p_Pa.max()))
 
 
+def test_two_level_preconditioner_product_takes_a_coarser_deflection(monkeypatch, conformal_skirt):
+    # The preconditioner's product J P y deflects its hats (sx nodes apart) on a grid
+    # sx // _COARSE_DEFL_PER_HAT times coarser along x.  Only the preconditioner sees that: the
+    # solve reaches the same solution (both to tol 1e-5) in about as many GMRES iterations as
+    # with the exact product (10 and 9 here; at 1800x180, c = 7: 17 and 22 against 17 and 17)
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    seen = []
+    coarse_t = type(el)._deflect_coarse_t
+
+    def spy(self, p_t, out_t, c):
+        seen.append(c)
+        return coarse_t(self, p_t, out_t, c)
+
+    monkeypatch.setattr(type(el), "_deflect_coarse_t", spy)
+    monkeypatch.setattr(R, "_COARSE_DEFL_PER_HAT", 10 ** 6)  # the exact product
+    exact = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+    assert exact.success and exact.coarse_elastic_used and not seen
+    monkeypatch.setattr(R, "_COARSE_DEFL_PER_HAT", 2)  # hats 8 nodes apart here: c = 4
+    approx = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+    assert approx.success and seen and set(seen) == {4}
+    assert approx.nit_linear <= exact.nit_linear + 2
+    np.testing.assert_allclose(approx.p_Pa, exact.p_Pa, rtol=0, atol=5e-5 * float(exact.p_Pa.max()))
+
+
 def test_coarse_elastic_cache_carries_the_factor_to_the_next_solve(conformal_skirt):
     # A CoarseElasticCache passed to a series of warm-started solves: the first (adaptive, as
     # the cache starts) hints two-level for the next and leaves its factorised coarse system in

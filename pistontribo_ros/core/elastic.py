@@ -29,6 +29,7 @@ import threading
 
 import numpy as np
 import scipy.fft as sfft
+from numba import njit, prange
 
 from .errors import SolverInputError
 
@@ -112,6 +113,7 @@ class ElasticInfluence:
         # is real (imaginary part 2e-15 of the real one at 1800x180): the single-precision
         # product of _deflect_t multiplies by its real part alone.
         self._kf32_t = self._kf_t.real.astype(np.float32)
+        self._coarse_x = {}  # c -> the influence of the grid c times coarser along x
 
     @classmethod
     def zero(cls, nx: int, ny: int, dx_m: float, dy_m: float) -> "ElasticInfluence":
@@ -195,7 +197,7 @@ class ElasticInfluence:
             buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64 if single else complex)
             setattr(self._tls, name, buf)
         ny = self.ny
-        buf[:ny] = sfft.rfft(p_t.astype(np.float32) if single else p_t, n=self._sx, axis=1, workers=wk)
+        buf[:ny] = sfft.rfft(p_t.astype(np.float32, copy=False) if single else p_t, n=self._sx, axis=1, workers=wk)
         buf[ny:] = 0.0
         q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
         q *= kf
@@ -203,6 +205,68 @@ class ElasticInfluence:
         w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
         out_t[...] = w[:, : self.nx]
         return out_t
+
+
+    def _deflect_coarse_t(self, p_t, out_t, c):
+        """Approximate deflection in the solver's layout (``p_t``, ``out_t``: (ny, nx)) on a grid
+        ``c`` times coarser along x: the nodal forces lumped onto every c-th node by linear
+        weights (to patches c dx wide), their single-precision deflection on that grid, and its
+        linear interpolation back to the nodes.  For the two-level preconditioner of the
+        Reynolds solver, whose product J P y needs the deflection of a field of hats about 8c
+        nodes wide: 2-8x fewer transform points.  Second order in c dx where p is smooth; at a
+        pressure edge (the cavitation boundary) off by the patch scale locally (test_elastic
+        bounds both)."""
+        if self.rigid:
+            out_t[...] = 0.0
+            return out_t
+        c = int(c)
+        if c <= 1:
+            return self._deflect_t(p_t, out_t, single=True)
+        sub = self._coarse_x.get(c)
+        if sub is None:
+            m = -(-(self.nx - 1) // c)  # coarse nodes 0..m, the last at or beyond the grid's end
+            # (one thread: 1.3 ms against 1.5-1.9 ms with two at 1800x180, c = 7)
+            sub = ElasticInfluence(m + 1, self.ny, c * self.dx_m, self.dy_m, self.reduced_modulus_Pa,
+                                   workers=1)
+            self._coarse_x[c] = sub
+        pc = np.empty((self.ny, sub.nx), dtype=np.float32)
+        _lump_x(p_t, c, pc)
+        wc = np.empty((self.ny, sub.nx))
+        sub._deflect_t(pc, wc, single=True)
+        _interp_x(wc, c, out_t)
+        return out_t
+
+
+@njit(cache=True, parallel=True)
+def _lump_x(p, c, pc):  # pragma: no cover - numba kernel
+    """pc[:, k] = (1/c) sum_i (1 - |i - c k| / c)^+ p[:, i]: the forces lumped by linear weights
+    onto every c-th node, as the pressure of patches c times wider."""
+    ny, nx = p.shape
+    inv = 1.0 / c
+    for j in prange(ny):
+        for k in range(pc.shape[1]):
+            i0 = max(c * k - c + 1, 0)
+            i1 = min(c * k + c - 1, nx - 1)
+            s = 0.0
+            for i in range(i0, i1 + 1):
+                s += (1.0 - abs(i - c * k) * inv) * p[j, i]
+            pc[j, k] = s * inv
+
+
+@njit(cache=True, parallel=True)
+def _interp_x(wc, c, out):  # pragma: no cover - numba kernel
+    """out[:, i] = the linear interpolation of wc (on every c-th node) at node i."""
+    ny, nx = out.shape
+    inv = 1.0 / c
+    for j in prange(ny):
+        for k in range(wc.shape[1] - 1):
+            a = wc[j, k]
+            d = wc[j, k + 1] - a
+            i0 = c * k
+            for q in range(min(c, nx - i0)):
+                out[j, i0 + q] = a + (q * inv) * d
+        if (nx - 1) % c == 0:  # (the last node on a coarse one)
+            out[j, nx - 1] = wc[j, (nx - 1) // c]
 
 
 def deflection_direct(p_Pa, dx_m: float, dy_m: float, reduced_modulus_Pa: float):

@@ -1420,10 +1420,15 @@ class _NewtonOperator:
         self.wv, self.far, self.Jv = (np.zeros((ny, nx)) for _ in range(3))
         self.dA, self.pois = np.zeros((ny, nx)), np.zeros((ny, nx))
 
-    def __call__(self, v, out):
+    def __call__(self, v, out, coarse_x=1):
+        """out = J v; ``coarse_x`` = c > 1: with the deflection w(v) on a grid c times coarser
+        along x (ElasticInfluence._deflect_coarse_t), for the two-level preconditioner."""
         L0 = self.mg.fine
         self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
-        self.elastic._deflect_t(v, self.wv, single=self.single)
+        if coarse_x > 1:
+            self.elastic._deflect_coarse_t(v, self.wv, coarse_x)
+        else:
+            self.elastic._deflect_t(v, self.wv, single=self.single)
         self.k_dA(self.A3h, self.wv, self.cA, v, self.dA)
         self.k_dcoef(self.p, self.A, self.dA, self.dx, self.dy, self.mask, self.pois)
         self.k_tail(self.wv, v, self.K, self.r, self.rho, self.u, self.dx, self.dtinv, self.mask, self.Jv,
@@ -1501,6 +1506,12 @@ _COARSE_MOVED = 0.01
 # 1/dt within this relative distance of its own (the trials of one co-simulation step share
 # both; the bench's warm solves too)
 _COARSE_REUSE_DU = 0.05
+# The preconditioner's product J P y takes the deflection of its hats (sx nodes apart along x)
+# on a grid sx // _COARSE_DEFL_PER_HAT times coarser along x (ElasticInfluence._deflect_coarse_t):
+# a bench-like warm 1800x180 solve (hats 58 nodes apart) took the same 17 and 22 GMRES iterations
+# with 4 or 8 times coarser, 17 and 18 with 16 times (CACHE=1 /tmp/s23/cx.py), off the exact
+# product by 0.4 / 0.9 % of its max with 4 / 8
+_COARSE_DEFL_PER_HAT = 8
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
@@ -1635,11 +1646,12 @@ class _CoarseFactor:
     """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
     :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
 
-    __slots__ = ("lu", "Py", "PyT", "Px", "PxT", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv")
+    __slots__ = ("lu", "Py", "PyT", "Px", "PxT", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv", "coarse_x")
 
     def __init__(self, coarse):
         op = coarse.op
         self.lu, self.Py, self.PyT, self.Px, self.PxT = coarse.lu, coarse.Py, coarse.PyT, coarse.Px, coarse.PxT
+        self.coarse_x = coarse.coarse_x
         self.nyc, self.nxc, self.free0 = coarse.nyc, coarse.nxc, coarse.free0
         self.elastic = weakref.ref(op.elastic)
         self.K, self.u, self.dtinv = op.K.copy(), float(op.u), float(op.dtinv)
@@ -1706,6 +1718,7 @@ class _CoarseElastic:
         self.Py, self.PyT, self.Px, self.PxT = _sparse_hats(_hat_matrix(ny, yc), _hat_matrix(nx, xc))
         self.free = L0.mask  # rewritten in place by _masked_copy: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
+        self.coarse_x = max(1, sx // _COARSE_DEFL_PER_HAT)
         ones = np.ones((ny, nx))
         Rw = self.restrict(ones, masked=False)
         Rf = self.restrict(ones)
@@ -1762,7 +1775,7 @@ class _CoarseElastic:
         self = cls.__new__(cls)
         self.mg, self.op = mg, op
         self.Py, self.PyT, self.Px, self.PxT = factor.Py, factor.PyT, factor.Px, factor.PxT
-        self.nyc, self.nxc = factor.nyc, factor.nxc
+        self.nyc, self.nxc, self.coarse_x = factor.nyc, factor.nxc, factor.coarse_x
         self.free = mg.fine.mask
         self.free0 = factor.free0
         if self.moved() > _COARSE_MOVED:
@@ -1795,7 +1808,7 @@ class _CoarseElastic:
         """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
         y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
         self.prolong(y, z)
-        self.op(z, self.t)
+        self.op(z, self.t, self.coarse_x)
         np.subtract(v, self.t, out=self.t)
         self.mg.smooth_fine(self.t, self.e, symmetric=True)
         z += self.e

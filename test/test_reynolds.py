@@ -1308,6 +1308,24 @@ def test_gmres_forcing_loosens_once_only_the_pressure_change_is_outstanding(monk
     assert np.max(np.abs(res.p_Pa - fixed.p_Pa)) <= 5 * tol * float(fixed.p_Pa.max())
 
 
+def test_coarse_lu_is_single_precision_unless_that_loses_the_solution():
+    # the two-level preconditioner's dense LU: float32 when a test solve holds to
+    # _COARSE_LU32_TOL (half the bytes per GMRES iteration), float64 for an ill-conditioned system
+    from scipy.linalg import lu_solve
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(3)
+    n = 200
+    A = rng.standard_normal((n, n)) + 30.0 * np.eye(n)
+    lu = R._factor_coarse(A.copy())
+    assert lu[0].dtype == np.float32
+    b = rng.standard_normal(n)
+    x = lu_solve(lu, b.astype(np.float32), check_finite=False)
+    assert np.linalg.norm(A @ x - b) <= 1e-5 * np.linalg.norm(b)
+    H = 1.0 / (np.arange(12)[:, None] + np.arange(12)[None, :] + 1.0)  # Hilbert: cond 1.7e16
+    lu = R._factor_coarse(H.copy())
+    assert lu[0].dtype == np.float64
+
+
 def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, conformal_skirt):
     """The two-level solve's dense LU keeps the BLAS threads the process had (the rest of the
     solve runs at one, see reynolds._one_blas_thread)."""

@@ -1512,6 +1512,8 @@ _COARSE_REUSE_DU = 0.05
 # with 4 or 8 times coarser, 17 and 18 with 16 times (CACHE=1 /tmp/s23/cx.py), off the exact
 # product by 0.4 / 0.9 % of its max with 4 / 8
 _COARSE_DEFL_PER_HAT = 8
+# Relative error of a test solve below which the coarse LU is kept in single precision
+_COARSE_LU32_TOL = 1e-3
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
@@ -1642,6 +1644,24 @@ class CoarseElasticCache:
         self._factor = None
 
 
+def _factor_coarse(Jc):
+    """LU factors of the dense coarse system (overwrites Jc), in single precision when that
+    solves a test system to _COARSE_LU32_TOL: half the memory traffic of each solve (2.4 ms
+    against 4.3 ms at 2821 unknowns, /tmp/s23/lut.py) and of the cache, and about half the
+    factorisation, for a preconditioner's correction that need not be exact (the same GMRES
+    counts at 450x45 - 1800x180, /tmp/s23/lu32.py).  Else (an ill-conditioned system) in double
+    precision."""
+    n = Jc.shape[0]
+    x = np.cos(np.arange(n) * 0.7)  # (a test solution with every sign pattern)
+    rhs = Jc @ x
+    with _all_blas_threads():
+        lu = lu_factor(Jc.astype(np.float32), overwrite_a=True, check_finite=False)
+        err = np.linalg.norm(lu_solve(lu, rhs.astype(np.float32), check_finite=False) - x) / np.linalg.norm(x)
+        if not err <= _COARSE_LU32_TOL:  # (NaN too)
+            lu = lu_factor(Jc, overwrite_a=True, check_finite=False)
+    return lu
+
+
 class _CoarseFactor:
     """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
     :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
@@ -1759,8 +1779,7 @@ class _CoarseElastic:
         Jc[dead, dead] = 1.0
         self.free0 = L0.mask.copy()  # the free set the coarse operator was built on
         if factor:
-            with _all_blas_threads():
-                self.lu = lu_factor(Jc, overwrite_a=True, check_finite=False)  # (Jc is not kept)
+            self.lu = _factor_coarse(Jc)  # (Jc is not kept)
         else:  # (tests)
             self.Jc = Jc
         self.t = np.empty((ny, nx))
@@ -1806,7 +1825,8 @@ class _CoarseElastic:
 
     def precondition(self, v, z):
         """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
-        y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
+        lu = self.lu
+        y = lu_solve(lu, self.restrict(v).ravel().astype(lu[0].dtype), check_finite=False)
         self.prolong(y, z)
         self.op(z, self.t, self.coarse_x)
         np.subtract(v, self.t, out=self.t)

@@ -1007,20 +1007,23 @@ def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     np.testing.assert_allclose(x.ravel(), ref[:n], rtol=1e-6, atol=1e-8 * np.abs(x).max())
 
 
-@pytest.mark.parametrize("serial", [False, True])
-def test_newton_operator_product_is_the_composition_of_its_kernels(serial):
-    # _NewtonOperator fuses the near-field convolution, the film derivative and the sums of its
-    # product into _dcoef_input and _newton_tail: the same numbers, bit for bit, as the separate
-    # kernels and array operations (the same deflection, single precision as in the solver)
+@pytest.mark.parametrize("serial, u", [(False, -3.0), (True, -3.0), (False, 3.0)])
+def test_newton_operator_product_is_the_composition_of_its_kernels(serial, u):
+    # _NewtonOperator applies two banded operators built once per Newton iteration
+    # (_newton_bands): J v = G v + W w(v).  The same product, to rounding, as the separate
+    # kernels: the masked EIN rows, the film derivative of the deflection beyond the near field
+    # and the conductance change (the same single-precision deflection as in the solver)
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(12)
-    nx, ny, r, u, dtinv = 97, 7, 2, -3.0, 5e3
+    nx, ny, r, dtinv = 97, 7, 2, 5e3
     el = ElasticInfluence(nx, ny, 2e-5, 4e-4, 1e11, workers=1)
     K = el.near_field(r)
     rho = rng.uniform(800.0, 900.0, (ny, nx))
     mg, op, fixed = _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=not serial, single=True)
     L0 = mg.fine
-    v = rng.standard_normal((ny, nx)) * 1e6
+    # (zero on the fixed nodes, as GMRES's vectors are: the masked EIN rows do not couple to
+    # them, while the near field subtracted in G reaches them where |offset| <= 2 only)
+    v = rng.standard_normal((ny, nx)) * 1e6 * ~fixed
     got = np.empty((ny, nx))
     op(v, got)
     Jv, w, near, dh, pois = (np.zeros((ny, nx)) for _ in range(5))
@@ -1031,8 +1034,9 @@ def test_newton_operator_product_is_the_composition_of_its_kernels(serial):
     R._apply_dh(w - near, rho, u, el.dx_m, dtinv, L0.mask, dh)
     ref = dh - Jv
     ref += pois
-    assert np.array_equal(got, ref)
-    assert np.array_equal(op.far, w - near)
+    # rounding of sums whose terms are up to ~1e3 x larger than the result's smallest rows
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(got[fixed], v[fixed])  # identity rows
     assert np.abs(dh).max() > 0 and np.abs(pois).max() > 0
 
 
@@ -1119,8 +1123,7 @@ def test_newton_operator_is_the_jacobian_of_the_elastic_piezoviscous_residual(se
     # central differences O(eps^2) of functions varying on the scale of p: ~1e-6 relative
     np.testing.assert_allclose(Jv, fd, rtol=0, atol=1e-5 * np.abs(fd).max())
     # without the conductance change the operator is not the Jacobian (the term is not small)
-    op.cA[...] = 0.0
-    op.A3h[...] = 0.0
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p0, h, 0.0 * A, dln), par=not serial)
     op(v, Jv)
     assert np.abs(Jv - fd).max() > 1e-2 * np.abs(fd).max()
 

@@ -1071,7 +1071,8 @@ def _dh_node(dh, rho, j, i, nx, u, dx, dtinv, ms, ws):
 @njit(cache=True, parallel=True)
 def _apply_dh(dh, rho, u, dx, dtinv, mask, out):
     """out = dF/dh . dh (Couette + squeeze film derivative), rows of free nodes only.  (The
-    solver runs it fused in _newton_tail; test_reynolds builds its reference Jacobian with it.)"""
+    solver applies it within the bands of _newton_bands; test_reynolds builds its reference
+    Jacobian with it.)"""
     ny, nx = dh.shape
     for j in prange(ny):
         ms = np.empty(3, dtype=np.int64)
@@ -1096,7 +1097,8 @@ def _dharm(a1, a2, d1, d2):
 def _apply_dcoef(p, A, dA, dx, dy, mask, out):
     """out = dF/dA . dA: the Poiseuille part of the Reynolds residual under a change dA of the
     node conductances A = rho h^3 / (12 eta) (through the film and the density), at the
-    pressure p; rows of free nodes only."""
+    pressure p; rows of free nodes only.  (The solver applies it as a stencil within the bands
+    of _newton_bands; the tests' reference.)"""
     ny, nx = p.shape
     idx2 = 1.0 / (dx * dx)
     idy2 = 1.0 / (dy * dy)
@@ -1126,36 +1128,143 @@ def _conv_node(v, K, r, j, i, nx):
 
 @njit(cache=True, parallel=True)
 def _line_conv(v, K, r, out):
-    """out = K_EIN * v along each x-line.  (Fused in _newton_tail; the tests' reference.)"""
+    """out = K_EIN * v along each x-line.  (Cancelled in _newton_bands; the tests' reference.)"""
     ny, nx = v.shape
     for j in prange(ny):
         for i in range(nx):
             out[j, i] = _conv_node(v, K, r, j, i, nx)
 
 
-@njit(cache=True, parallel=True)
-def _dcoef_input(A3h, w, cA, v, out):
-    """out = A3h w + cA v: the change of the node conductances (_NewtonOperator)."""
-    ny, nx = v.shape
-    for j in prange(ny):
-        for i in range(nx):
-            out[j, i] = A3h[j, i] * w[j, i] + cA[j, i] * v[j, i]
+@njit(cache=True, inline="always")
+def _harm_weights(a1, a2):
+    """Weights (of d1, of d2) of the change of the harmonic mean 2 a1 a2 / (a1 + a2) for
+    changes d1, d2 of a1, a2 (_dharm = w1 d1 + w2 d2)."""
+    s = a1 + a2
+    if s <= 0.0:
+        return 0.0, 0.0
+    q = 2.0 / (s * s)
+    return q * a2 * a2, q * a1 * a1
 
 
 @njit(cache=True, parallel=True)
-def _newton_tail(w, v, K, r, rho, u, dx, dtinv, mask, Jv, pois, far, out):
-    """The end of a Newton-operator product, line by line: far = w - K_EIN * v (the deflection
-    beyond the near field), then out = (dF/dh . far - Jv) + pois on the rows of free nodes
-    (_line_conv, _apply_dh and two array operations in one pass, the same arithmetic)."""
-    ny, nx = v.shape
+def _newton_bands(B0, ym, yp, b, K, r, rho, u, dx, dy, dtinv, mask, p, A3h, cA, A, G0, Gm, Gp, W0, Wm, Wp):
+    """The Newton operator as two banded operators, J v = G v + W w(v) (_NewtonOperator), from
+    the masked EIN rows B0, ym, yp of the fine level:
+
+        G = J_EIN - dF/dh_C K_EIN + dF/dA diag(cA),     W = dF/dh_C + dF/dA diag(A3h),
+
+    with dF/dh_C the Couette and squeeze film derivative (upwind taps i..i -/+ 2 along x,
+    rho at the tap) and dF/dA the Poiseuille term's change with the node conductances (the
+    harmonic-mean faces: a 5-point stencil weighted by the pressure differences).  The EIN near
+    field cancels in G: what is left reaches 2 nodes along x (G0, W0: offsets -2..2) and the
+    neighbour lines (Gm, Gp, Wm, Wp).  Rows of fixed nodes: B0's identity in G, zero in W.
+    For vectors that vanish on the fixed nodes, as GMRES's do: the masked rows B0 do not couple
+    to them, and of the near field subtracted, the entries beyond 2 nodes are dropped."""
+    ny, nx = p.shape
+    idx2 = 1.0 / (dx * dx)
+    idy2 = 1.0 / (dy * dy)
+    # interior nodes (2 <= i <= nx - 3): the 3 upwind taps d = m - i and their near-field
+    # entries T[q, off] = u ws_q K[off - d_q + r] at the band offsets off = -2..2
+    msi = np.empty(3, dtype=np.int64)
+    wsi = np.empty(3)
+    ic = 2 if u >= 0.0 else nx - 3
+    _couette_weights(ic, nx, u, dx, msi, wsi)
+    T = np.zeros((3, 5))
+    dq = np.empty(3, dtype=np.int64)
+    for q in range(3):
+        dq[q] = msi[q] - ic
+        for off in range(-2, 3):
+            kk = off - dq[q] + r
+            if kk >= 0 and kk <= 2 * r:
+                T[q, off + 2] = u * wsi[q] * K[kk]
+    d0, d1, d2 = dq[0], dq[1], dq[2]
     for j in prange(ny):
         ms = np.empty(3, dtype=np.int64)
         ws = np.empty(3)
+        B0j = B0[j]; G0j = G0[j]; W0j = W0[j]; rj = rho[j]; pj = p[j]; Aj = A[j]
         for i in range(nx):
-            far[j, i] = w[j, i] - _conv_node(v, K, r, j, i, nx)
+            g = G0j[i]
+            wrow = W0j[i]
+            bi = B0j[i]
+            g[0] = bi[b - 2]; g[1] = bi[b - 1]; g[2] = bi[b]; g[3] = bi[b + 1]; g[4] = bi[b + 2]
+            wrow[0] = 0.0; wrow[1] = 0.0; wrow[2] = 0.0; wrow[3] = 0.0; wrow[4] = 0.0
+            Gm[j, i] = ym[j, i]
+            Gp[j, i] = yp[j, i]
+            Wm[j, i] = 0.0
+            Wp[j, i] = 0.0
+            if mask[j, i] == 0.0 or i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
+                continue
+            if i >= 2 and i <= nx - 3:
+                r0 = rj[i + d0]
+                r1 = rj[i + d1]
+                r2 = rj[i + d2]
+                wrow[d0 + 2] += u * r0 * wsi[0]
+                wrow[d1 + 2] += u * r1 * wsi[1]
+                wrow[d2 + 2] += u * r2 * wsi[2]
+                for k in range(5):
+                    g[k] -= T[0, k] * r0 + T[1, k] * r1 + T[2, k] * r2
+                nm = 0
+            else:
+                nm = _couette_weights(i, nx, u, dx, ms, ws)
+            for q in range(nm):
+                d = ms[q] - i
+                cr = u * ws[q] * rj[ms[q]]
+                wrow[d + 2] += cr
+                lo = max(-2, d - r, -i)
+                hi = min(2, d + r, nx - 1 - i)
+                for off in range(lo, hi + 1):
+                    g[off + 2] -= cr * K[off - d + r]
+            if dtinv != 0.0:
+                cr = dtinv * rj[i]
+                wrow[2] += cr
+                for t in range(max(-2, -r, -i), min(2, r, nx - 1 - i) + 1):
+                    g[t + 2] -= cr * K[t + r]
+            pc = pj[i]
+            gE = (pj[i + 1] - pc) * idx2
+            gW = (pc - pj[i - 1]) * idx2
+            gN = (p[j + 1, i] - pc) * idy2
+            gS = (pc - p[j - 1, i]) * idy2
+            lE, rE = _harm_weights(Aj[i], Aj[i + 1])
+            lW, rW = _harm_weights(Aj[i - 1], Aj[i])
+            lN, rN = _harm_weights(Aj[i], A[j + 1, i])
+            lS, rS = _harm_weights(A[j - 1, i], Aj[i])
+            sc = -(gE * lE - gW * rW + gN * lN - gS * rS)
+            se = -gE * rE
+            sw = gW * lW
+            sn = -gN * rN
+            ss = gS * lS
+            g[2] += sc * cA[j, i]
+            g[3] += se * cA[j, i + 1]
+            g[1] += sw * cA[j, i - 1]
+            Gp[j, i] += sn * cA[j + 1, i]
+            Gm[j, i] += ss * cA[j - 1, i]
+            wrow[2] += sc * A3h[j, i]
+            wrow[3] += se * A3h[j, i + 1]
+            wrow[1] += sw * A3h[j, i - 1]
+            Wp[j, i] = sn * A3h[j + 1, i]
+            Wm[j, i] = ss * A3h[j - 1, i]
+
+
+@njit(cache=True, parallel=True)
+def _newton_apply(G0, Gm, Gp, W0, Wm, Wp, v, w, out):
+    """out = G v + W w (_newton_bands)."""
+    ny, nx = v.shape
+    for j in prange(ny):
+        jm = max(j - 1, 0)
+        jp = min(j + 1, ny - 1)
+        fm = 1.0 if j > 0 else 0.0
+        fp = 1.0 if j < ny - 1 else 0.0
         for i in range(nx):
-            d = 0.0 if mask[j, i] == 0.0 else _dh_node(far, rho, j, i, nx, u, dx, dtinv, ms, ws)
-            out[j, i] = (d - Jv[j, i]) + pois[j, i]
+            s = fm * (Gm[j, i] * v[jm, i] + Wm[j, i] * w[jm, i]) + fp * (Gp[j, i] * v[jp, i] + Wp[j, i] * w[jp, i])
+            if i >= 2 and i < nx - 2:
+                for k in range(5):
+                    s += G0[j, i, k] * v[j, i + k - 2] + W0[j, i, k] * w[j, i + k - 2]
+            else:
+                for k in range(5):
+                    c = i + k - 2
+                    if c >= 0 and c < nx:
+                        s += G0[j, i, k] * v[j, c] + W0[j, i, k] * w[j, c]
+            out[j, i] = s
 
 
 # ============================================================================ multigrid
@@ -1198,9 +1307,8 @@ _assemble_s = _serial_twin(_assemble)
 _masked_copy_s = _serial_twin(_masked_copy)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
-_apply_dcoef_s = _serial_twin(_apply_dcoef)
-_dcoef_input_s = _serial_twin(_dcoef_input)
-_newton_tail_s = _serial_twin(_newton_tail)
+_newton_bands_s = _serial_twin(_newton_bands)
+_newton_apply_s = _serial_twin(_newton_apply)
 _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
 _residual_op_tri_s = _serial_twin(_residual_op_tri)
@@ -1398,6 +1506,12 @@ class _NewtonOperator:
     while the ring and skirt trials converge as fast without it.  Rows of fixed nodes
     (``mask`` = 0) are the identity (the masked EIN rows; the other terms are zero there).
     ``conductance``: (p, h, A, drho_dp / rho) at the iterate.
+    Evaluated as ``J v = G v + W w(v)`` with two banded operators built once per Newton
+    iteration (_newton_bands): the near field K_EIN, in J_EIN and subtracted again, cancels,
+    and the conductance change is a 5-point stencil on dA.  One pass over 14 coefficients per
+    node after the deflection, instead of four kernels (EIN residual, dA, dF/dA, tail) that
+    read and wrote 30 (1800x180: 7.3 -> 2.3 ms a product besides the deflection, for 8 ms
+    more per Newton iteration to build the bands; /tmp/s23/opt3.py).
     ``single``: the deflection w(v) by single-precision transforms (4e-7 of max |w| off, see
     ElasticInfluence._deflect_t), which GMRES's relative residual of 3e-2 (_GM_RTOL) does not
     see: one bench-like 1800x180 solve takes 2 of them per GMRES iteration, 13.7 -> 8.1 ms each
@@ -1412,27 +1526,25 @@ class _NewtonOperator:
         self.u, self.dx, self.dy, self.dtinv, self.mask = u, dx, dy, dtinv, mask
         p, h, A, dln = conductance
         self.p, self.A = p, A
-        self.A3h = 3.0 * A / h
+        self.A3h = 3.0 * A / h  # dA = A3h w + cA v
         self.cA = A * dln
-        self.k_dcoef, self.k_dA, self.k_tail = ((_apply_dcoef, _dcoef_input, _newton_tail) if par
-                                                else (_apply_dcoef_s, _dcoef_input_s, _newton_tail_s))
-        self.zero = np.zeros((ny, nx))
-        self.wv, self.far, self.Jv = (np.zeros((ny, nx)) for _ in range(3))
-        self.dA, self.pois = np.zeros((ny, nx)), np.zeros((ny, nx))
+        L0 = mg.fine
+        self.G0, self.W0 = np.empty((ny, nx, 5)), np.empty((ny, nx, 5))
+        self.Gm, self.Gp, self.Wm, self.Wp = (np.empty((ny, nx)) for _ in range(4))
+        (_newton_bands if par else _newton_bands_s)(L0.B0, L0.ym, L0.yp, mg.b, K, r, rho, u, dx, dy, dtinv, mask, p,
+                                                    self.A3h, self.cA, A, self.G0, self.Gm, self.Gp, self.W0,
+                                                    self.Wm, self.Wp)
+        self.k_apply = _newton_apply if par else _newton_apply_s
+        self.wv = np.empty((ny, nx))
 
     def __call__(self, v, out, coarse_x=1):
         """out = J v; ``coarse_x`` = c > 1: with the deflection w(v) on a grid c times coarser
         along x (ElasticInfluence._deflect_coarse_t), for the two-level preconditioner."""
-        L0 = self.mg.fine
-        self.mg.residual(L0, self.zero, v, self.Jv)  # Jv = -J_EIN v
         if coarse_x > 1:
             self.elastic._deflect_coarse_t(v, self.wv, coarse_x)
         else:
             self.elastic._deflect_t(v, self.wv, single=self.single)
-        self.k_dA(self.A3h, self.wv, self.cA, v, self.dA)
-        self.k_dcoef(self.p, self.A, self.dA, self.dx, self.dy, self.mask, self.pois)
-        self.k_tail(self.wv, v, self.K, self.r, self.rho, self.u, self.dx, self.dtinv, self.mask, self.Jv,
-                    self.pois, self.far, out)
+        self.k_apply(self.G0, self.Gm, self.Gp, self.W0, self.Wm, self.Wp, v, self.wv, out)
 
 
 class _Border:

@@ -1135,6 +1135,26 @@ def _line_conv(v, K, r, out):
             out[j, i] = _conv_node(v, K, r, j, i, nx)
 
 
+@njit(cache=True, parallel=True)
+def _conductance_terms(rho, h, eta, drho, A, A3h, cA):
+    """The node conductances A = rho h^3 / (12 eta) (0 where the viscosity overflowed: a closed
+    node) and the coefficients of their change, dA = A3h w + cA v (_NewtonOperator): A3h =
+    3 A / h, cA = A drho / rho.  One pass instead of numpy's power, divisions and temporaries,
+    with numpy's roundings (the same bits): 18.0 -> 5.7 ms at 1800x180 (/tmp/s23/ct.py; the
+    film cubed as h*h*h, 1.4 ms, changed the last bits and the path of test_floating_outer's
+    fragile lead-in solves with one-iteration GMRES)."""
+    ny, nx = rho.shape
+    for j in prange(ny):
+        for i in range(nx):
+            hh = h[j, i]
+            a = rho[j, i] * hh ** 3.0 / (12.0 * eta[j, i])  # (numpy's roundings, bit for bit)
+            if not np.isfinite(a):
+                a = 0.0
+            A[j, i] = a
+            A3h[j, i] = 3.0 * a / hh
+            cA[j, i] = a * (drho[j, i] / rho[j, i])
+
+
 @njit(cache=True, inline="always")
 def _harm_weights(a1, a2):
     """Weights (of d1, of d2) of the change of the harmonic mean 2 a1 a2 / (a1 + a2) for
@@ -1308,6 +1328,7 @@ _masked_copy_s = _serial_twin(_masked_copy)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
 _newton_bands_s = _serial_twin(_newton_bands)
+_conductance_terms_s = _serial_twin(_conductance_terms)
 _newton_apply_s = _serial_twin(_newton_apply)
 _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
@@ -1519,23 +1540,33 @@ class _NewtonOperator:
     GMRES can reach at ~1e-6 relative residual; tests of the preconditioner's algebra to 1e-9
     take the double-precision product."""
 
-    def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True, single=True):
+    def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True, single=True,
+                 terms=None, reuse=None):
         ny, nx = rho.shape
         self.mg, self.elastic, self.K, self.r, self.rho = mg, elastic, K, r, rho
         self.single = bool(single)
         self.u, self.dx, self.dy, self.dtinv, self.mask = u, dx, dy, dtinv, mask
         p, h, A, dln = conductance
+        # ``terms``: (A3h, cA) of _conductance_terms, else from h and dln
+        A3h, cA = (3.0 * A / h, A * dln) if terms is None else terms
         self.p, self.A = p, A
-        self.A3h = 3.0 * A / h  # dA = A3h w + cA v
-        self.cA = A * dln
+        self.A3h, self.cA = A3h, cA  # dA = A3h w + cA v
         L0 = mg.fine
-        self.G0, self.W0 = np.empty((ny, nx, 5)), np.empty((ny, nx, 5))
-        self.Gm, self.Gp, self.Wm, self.Wp = (np.empty((ny, nx)) for _ in range(4))
+        # ``reuse``: the operator of the previous Newton iteration, whose bands are taken over
+        # (it is not used again): 36 MB fresh each iteration at 1800x180 cost their page faults
+        if reuse is not None and reuse.G0 is not None and reuse.G0.shape == (ny, nx, 5):
+            self.G0, self.W0, self.Gm, self.Gp, self.Wm, self.Wp = (reuse.G0, reuse.W0, reuse.Gm, reuse.Gp,
+                                                                    reuse.Wm, reuse.Wp)
+            self.wv = reuse.wv
+            reuse.G0 = reuse.W0 = None
+        else:
+            self.G0, self.W0 = np.empty((ny, nx, 5)), np.empty((ny, nx, 5))
+            self.Gm, self.Gp, self.Wm, self.Wp = (np.empty((ny, nx)) for _ in range(4))
+            self.wv = np.empty((ny, nx))
         (_newton_bands if par else _newton_bands_s)(L0.B0, L0.ym, L0.yp, mg.b, K, r, rho, u, dx, dy, dtinv, mask, p,
                                                     self.A3h, self.cA, A, self.G0, self.Gm, self.Gp, self.W0,
                                                     self.Wm, self.Wp)
         self.k_apply = _newton_apply if par else _newton_apply_s
-        self.wv = np.empty((ny, nx))
 
     def __call__(self, v, out, coarse_x=1):
         """out = J v; ``coarse_x`` = c > 1: with the deflection w(v) on a grid c times coarser
@@ -2382,6 +2413,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_phi_rows = _phi_rows if par else _phi_rows_s
     k_active_set = _active_set if par else _active_set_s
     k_take_step = _take_step if par else _take_step_s
+    k_cond = _conductance_terms if par else _conductance_terms_s
     rows = np.zeros((ny, 3))  # per-line reductions of _phi_rows and _take_step
     free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
@@ -2443,6 +2475,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     fixed_setup = None  # the active set of the last full multigrid set-up
     S = np.zeros((ny, nx))
     spec_buf = np.zeros((ny, nx), dtype=bool)
+    op = None  # (elastic: the last iteration's Newton operator, whose bands the next one takes over)
+    A_n, A3h_n, cA_n = (None, None, None) if rigid else (np.empty((ny, nx)) for _ in range(3))
     nit = 0
     loads = np.zeros(len(regions))
     outer = False  # floating offsets by the outer iteration (after _OFFSET_OUTER_AFTER, see below)
@@ -2671,10 +2705,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             # node conductances at this iterate (eta = inf where the viscosity overflowed: a
             # closed node, A = 0), for the conductance term of the GMRES operator
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                A_n = rho * h ** 3 / (12.0 * eta)
-            A_n[~np.isfinite(A_n)] = 0.0
-            op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, drho / rho), par)
+            k_cond(rho, h, eta, drho, A_n, A3h_n, cA_n)
+            op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, None), par,
+                                 terms=(A3h_n, cA_n), reuse=op)
             if not coarse_on or ein_far != 0.0:
                 # (with the far field lumped on the EIN diagonal the V-cycle's corrections are
                 # too small next to the coarse one: GMRES stagnated at 0.97 in 20 iterations on

@@ -238,7 +238,7 @@ class ElasticInfluence:
 
 
 @njit(cache=True, parallel=True)
-def _lump_x(p, c, pc):  # pragma: no cover - numba kernel
+def _lump_x(p, c, pc):
     """pc[:, k] = (1/c) sum_i (1 - |i - c k| / c)^+ p[:, i]: the forces lumped by linear weights
     onto every c-th node, as the pressure of patches c times wider."""
     ny, nx = p.shape
@@ -254,7 +254,7 @@ def _lump_x(p, c, pc):  # pragma: no cover - numba kernel
 
 
 @njit(cache=True, parallel=True)
-def _interp_x(wc, c, out):  # pragma: no cover - numba kernel
+def _interp_x(wc, c, out):
     """out[:, i] = the linear interpolation of wc (on every c-th node) at node i."""
     ny, nx = out.shape
     inv = 1.0 / c

@@ -1531,8 +1531,8 @@ class _NewtonOperator:
     iteration (_newton_bands): the near field K_EIN, in J_EIN and subtracted again, cancels,
     and the conductance change is a 5-point stencil on dA.  One pass over 14 coefficients per
     node after the deflection, instead of four kernels (EIN residual, dA, dF/dA, tail) that
-    read and wrote 30 (1800x180: 7.3 -> 2.3 ms a product besides the deflection, for 8 ms
-    more per Newton iteration to build the bands; /tmp/s23/opt3.py).
+    read and wrote 30 (1800x180: 7.3 -> 2.3 ms a product besides the deflection, for about
+    6 ms more per Newton iteration to build the bands; /tmp/s23/opt3.py).
     ``single``: the deflection w(v) by single-precision transforms (4e-7 of max |w| off, see
     ElasticInfluence._deflect_t), which GMRES's relative residual of 3e-2 (_GM_RTOL) does not
     see: one bench-like 1800x180 solve takes 2 of them per GMRES iteration, 13.7 -> 8.1 ms each

@@ -1156,15 +1156,35 @@ def _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=False, single=False):
     return mg, op, fixed
 
 
-def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
+def test_coarse_nodes_are_uniform_up_to_the_last_interval():
+    # the far-field tables of the coarse operator are those of uniform hats (_coarse_spacing)
+    from pistontribo_ros.core import reynolds as R
+    for n, s, lo, want in ((180, 2, 1, 2), (1800, 60, 8, 58), (900, 47, 8, 47), (450, 19, 8, 16), (97, 2, 8, 8),
+                           (23, 1, 1, 1)):
+        got = R._coarse_spacing(n, s, lo)
+        assert got == want, (n, s, got)
+        nodes = R._coarse_nodes(n, got)
+        d = np.diff(nodes)
+        assert nodes[0] == 0 and nodes[-1] == n - 1 and np.all(d[:-1] == got) and 1 <= d[-1] <= got
+    # 1800x180 (the bench's paper mesh): 2 lines apart, the last interval the edge line alone
+    assert np.diff(R._coarse_nodes(180, R._coarse_spacing(180, 2)))[-1] == 1
+
+
+@pytest.mark.parametrize("nx, ny, lines, shape", [(97, 7, None, (7, 13)), (127, 12, 5, (7, 15))])
+def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system(monkeypatch, nx, ny, lines, shape):
     # The coarse system of the two-level GMRES preconditioner, against R J P built column by
     # column (P: bilinear hats on the free nodes, R = P^T).  Its EIN part comes from probing
     # coloured hats: exact everywhere.  Its far-field part R dF/dh (K - K_near) P comes from a
     # table of the kernel between two hats: exact (to rounding) for hats whose support lies on
     # free interior nodes at constant density, approximate at the edges and the fixed zone.
+    # Second grid: every second line (_COARSE_LINES = 5 for 12 lines), where nodes spread by
+    # rounding a linspace (0, 3, 6, 8, 11) made the hats beside the short interval miss the
+    # table (the 1800x180 bench's thrust line); uniform ones (0, 2, ..., 10, 11) keep it exact.
     from pistontribo_ros.core import reynolds as R
     from pistontribo_ros.core.elastic import deflection_direct
-    nx, ny, dx, dy, Ep = 97, 7, 2e-5, 4e-4, 1e11
+    if lines is not None:
+        monkeypatch.setattr(R, "_COARSE_LINES", lines)
+    dx, dy, Ep = 2e-5, 4e-4, 1e11
     r, u, dtinv = 2, -3.0, 1e3
     el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
     K = el.near_field(r)
@@ -1176,7 +1196,8 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
             op.K = np.zeros_like(K)  # (the fine level keeps its EIN band: probing must reproduce it)
         cf = R._CoarseElastic(mg, op, factor=False)
         nyc, nxc = cf.nyc, cf.nxc
-        assert (nyc, nxc) == (7, 13)  # every line; x-hats 8 fine nodes apart (b + 4)
+        # (97 x 7: every line; x-hats 8 fine nodes apart, b + 4; 127 x 12: 2 lines and 9 nodes apart)
+        assert (nyc, nxc) == shape
         free = op.mask.ravel() > 0
         P = np.kron(cf.Py.toarray(), cf.Px.toarray()) * free[:, None]
         zero = np.zeros((ny, nx))
@@ -1213,8 +1234,11 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system():
         # hats on free interior nodes (rows: also the upwind stencil inside the grid)
         ja, ia = np.divmod(np.arange(nyc * nxc), nxc)
         xc = np.argmax(cf.Px.toarray(), axis=0)  # the coarse nodes' fine x index
+        yc = np.argmax(cf.Py.toarray(), axis=0)
+        sy = yc[1] - yc[0]  # (the support of a whole hat: the table's; the last one may be clipped)
         inner = np.array([1 <= i <= nxc - 3 and 1 <= j <= nyc - 2
-                          and not fixed[j, xc[i - 1]:xc[i + 1] + 1].any() for j, i in zip(ja, ia)])
+                          and not fixed[yc[j] - sy + 1:yc[j] + sy, xc[i - 1]:xc[i + 1] + 1].any()
+                          for j, i in zip(ja, ia)])
         assert inner.sum() >= 30
         sub = np.ix_(inner, inner)
         far = P.T @ (JP - JP_ein)

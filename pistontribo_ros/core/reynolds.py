@@ -1660,10 +1660,28 @@ _COARSE_LU32_TOL = 1e-3
 _COARSE_TABLES = weakref.WeakKeyDictionary()  # ElasticInfluence -> {(sx, sy, upwind): (T1, T0)}
 
 
+def _coarse_spacing(n, s, lo=1):
+    """The coarse node spacing for ``n`` fine nodes: the one nearest to ``s`` (at least ``lo``,
+    within -20 / +25 % of ``s``) with n - 1 = k s or k s + 1, else ``s`` itself.
+
+    The far-field tables of the coarse operator (_far_tables) are those of uniform hats.  With
+    n - 1 = k s + 1, the last hat's right half reaches only the edge node, which is fixed
+    (p = ambient), so on the free nodes it is a uniform hat too.  (Nodes spread by rounding a
+    linspace, as before, put a shorter interval in the middle of the grid: at 1800x180, two
+    lines apart with one interval of one line, at the thrust line, where the rows of the two
+    hats beside it were 54 % off the exact Galerkin operator.  A bench-like Newton system's step
+    was then 69 % off after the 2 GMRES iterations that met the residual test; with uniform hats,
+    9 %, as with the exact operator, /tmp/s24/gal3.py.)"""
+    s = max(int(lo), int(s))
+    cands = [c for c in range(max(int(lo), int(0.8 * s)), int(1.25 * s) + 1)
+             if c < n - 1 and (n - 1) % c in (0, 1)]
+    return min(cands, key=lambda c: (abs(c - s), c)) if cands else s
+
+
 def _coarse_nodes(n, s):
-    """Indices of coarse nodes spread evenly about ``s`` fine nodes apart, both ends included."""
-    m = max(2, int(round((n - 1) / s)) + 1)
-    return np.unique(np.round(np.linspace(0.0, n - 1, m)).astype(np.int64))
+    """Coarse node indices 0, s, 2 s, ... and the last fine node n - 1 (the last interval may be
+    shorter: see _coarse_spacing)."""
+    return np.append(np.arange(0, n - 1, int(s), dtype=np.int64), np.int64(n - 1))
 
 
 def _hat_matrix(n, nodes):
@@ -1681,7 +1699,7 @@ def _hat_matrix(n, nodes):
 
 def _sparse_hats(Py, Px):
     """The hat matrices and their transposes as CSR (Py, Py^T, Px, Px^T) for the coarse
-    space's restriction and prolongation: each fine row holds at most 2 of the 91 (y) / 31 (x)
+    space's restriction and prolongation: each fine row holds at most 2 of the 91 (y) / 33 (x)
     coarse columns at 1800x180, where the dense restriction took 5.8 ms on one BLAS thread and
     the sparse one 2.0-2.2 ms (the prolongation 2.2-2.4 ms either way)."""
     return csr_matrix(Py), csr_matrix(Py.T), csr_matrix(Px), csr_matrix(Px.T)
@@ -1834,8 +1852,9 @@ class _CoarseFactor:
 class _CoarseElastic:
     """Two-level correction of the elastic GMRES preconditioner: the far-field deflection on a
     coarse space of bilinear hats that keeps every x-line up to 100 lines (every second one up
-    to 200, ...) and nc_max / lines nodes along x (nc_max = 42 n^(1/3) for n fine nodes, at
-    most 3000: 32 at 1800x180, 20 at 900x90, 25 at 450x45).
+    to 200, ...) and about nc_max / lines nodes along x (nc_max = 42 n^(1/3) for n fine nodes, at
+    most 3000), uniformly spaced (_coarse_spacing): 91 x 33 hats 2 x 58 fine nodes apart at
+    1800x180, 90 x 21 (1 x 47) at 900x90, 45 x 30 (1 x 16) at 450x45.
 
     Why: with the EIN V-cycle alone, GMRES takes 9-13 iterations per Newton system of the
     bench's conformal skirt film (450x45, 900x90).  The slow eigenvectors of the preconditioned
@@ -1870,11 +1889,12 @@ class _CoarseElastic:
         ny, nx = L0.mask.shape
         b = mg.b
         self.mg, self.op = mg, op
-        sy = -(-(ny - 1) // _COARSE_LINES)  # every line up to _COARSE_LINES + 1 lines
+        # every line up to _COARSE_LINES + 1 lines; uniform hats (_coarse_spacing)
+        sy = _coarse_spacing(ny, -(-(ny - 1) // _COARSE_LINES))
         yc = _coarse_nodes(ny, sy)
         nc_max = min(_COARSE_NC_MAX, int(_COARSE_NC_PER * (nx * ny) ** (1.0 / 3.0)))
         nxc = max(3, min(nx, nc_max // len(yc)))
-        sx = max(b + 4, int(round((nx - 1) / (nxc - 1))))
+        sx = _coarse_spacing(nx, int(round((nx - 1) / (nxc - 1))), lo=b + 4)
         xc = _coarse_nodes(nx, sx)
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
@@ -1883,7 +1903,6 @@ class _CoarseElastic:
         self.nyc, self.nxc = nyc, nxc
         self.coarse_x = max(1, sx // _COARSE_DEFL_PER_HAT)
         ones = np.ones((ny, nx))
-        Rw = self.restrict(ones, masked=False)
         Rf = self.restrict(ones)
         Rr = self.restrict(op.rho)
         # EIN band by probing: hats of one colour have disjoint couplings
@@ -1912,9 +1931,12 @@ class _CoarseElastic:
         T = op.u * T1 + op.dtinv * T0 if op.dtinv else op.u * T1
         hy, hx = (N1.shape[0] - 1) // 2, (N1.shape[1] - 1) // 2
         T[ny - 1 - hy:ny + hy, nx - 1 - hx:nx + hx] -= op.u * N1 + op.dtinv * N0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            wa = np.where(Rw > 0, Rr / Rw, 0.0).ravel()
-            phi = np.where(Rw > 0, Rf / Rw, 0.0).ravel()
+        # each hat's share of a whole uniform hat's weight (sx sy) on the free nodes, with the
+        # density for the rows: a hat clipped by the grid's edge counts as the part of a whole
+        # one that is there (it was scaled to its own weight, off by up to 22 % of the exact
+        # rows at 1800x180 and 37 % at 900x90; 7 % and 8 % so, /tmp/s24/gal3.py)
+        wa = (Rr / float(sx * sy)).ravel()
+        phi = (Rf / float(sx * sy)).ravel()
         _coarse_far(T, ny - 1, nx - 1, yc, xc, wa, phi, Jc)  # (adds to the band)
         dead = Rf.ravel() <= 0.0  # hats with no free node
         Jc[dead, :] = 0.0

@@ -1666,7 +1666,8 @@ def _coarse_spacing(n, s, lo=1):
 
     The far-field tables of the coarse operator (_far_tables) are those of uniform hats.  With
     n - 1 = k s + 1, the last hat's right half reaches only the edge node, which is fixed
-    (p = ambient), so on the free nodes it is a uniform hat too.  (Nodes spread by rounding a
+    (p = ambient), so on the free nodes it has a uniform hat's shape (and, touching the edge,
+    the table's edge approximation, as the first hat has).  (Nodes spread by rounding a
     linspace, as before, put a shorter interval in the middle of the grid: at 1800x180, two
     lines apart with one interval of one line, at the thrust line, where the rows of the two
     hats beside it were 54 % off the exact Galerkin operator.  A bench-like Newton system's step
@@ -1903,6 +1904,7 @@ class _CoarseElastic:
         self.nyc, self.nxc = nyc, nxc
         self.coarse_x = max(1, sx // _COARSE_DEFL_PER_HAT)
         ones = np.ones((ny, nx))
+        Rw = self.restrict(ones, masked=False)
         Rf = self.restrict(ones)
         Rr = self.restrict(op.rho)
         # EIN band by probing: hats of one colour have disjoint couplings
@@ -1931,12 +1933,14 @@ class _CoarseElastic:
         T = op.u * T1 + op.dtinv * T0 if op.dtinv else op.u * T1
         hy, hx = (N1.shape[0] - 1) // 2, (N1.shape[1] - 1) // 2
         T[ny - 1 - hy:ny + hy, nx - 1 - hx:nx + hx] -= op.u * N1 + op.dtinv * N0
-        # each hat's share of a whole uniform hat's weight (sx sy) on the free nodes, with the
-        # density for the rows: a hat clipped by the grid's edge counts as the part of a whole
-        # one that is there (it was scaled to its own weight, off by up to 22 % of the exact
-        # rows at 1800x180 and 37 % at 900x90; 7 % and 8 % so, /tmp/s24/gal3.py)
-        wa = (Rr / float(sx * sy)).ravel()
-        phi = (Rf / float(sx * sy)).ravel()
+        # (each hat scaled by its free fraction of its own weight: a hat clipped by the grid's
+        # edge counts as a whole one.  Scaled by its share of a whole hat's weight instead, the
+        # largest row error fell from 22 % to 7 % of the exact rows at 1800x180 and from 37 % to 8 %
+        # at 900x90 (/tmp/s24/gal3.py), but bench-like 900x90 solves took 4 / 16 Newton / GMRES
+        # iterations instead of 4 / 13, 1800x180 the same; /tmp/s24/alt.py)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            wa = np.where(Rw > 0, Rr / Rw, 0.0).ravel()
+            phi = np.where(Rw > 0, Rf / Rw, 0.0).ravel()
         _coarse_far(T, ny - 1, nx - 1, yc, xc, wa, phi, Jc)  # (adds to the band)
         dead = Rf.ravel() <= 0.0  # hats with no free node
         Jc[dead, :] = 0.0

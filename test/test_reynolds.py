@@ -1252,6 +1252,73 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system(monk
         assert np.linalg.norm((cf.Jc - ref)[live]) <= 0.35 * np.linalg.norm(far[live])
 
 
+def _error_test_case(seed=8):
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(seed)
+    nx, ny, dx, dy, Ep = 97, 7, 2e-5, 4e-4, 1e11
+    el = ElasticInfluence(nx, ny, dx, dy, Ep, workers=1)
+    mg, op, fixed = _coarse_case(rng, nx, ny, el, el.near_field(2), 2, -3.0, 0.0, np.full((ny, nx), 850.0))
+    # a smooth step under a rough right-hand side 30x its size (as after an active-set change)
+    X, Y = np.meshgrid(np.linspace(0.0, np.pi, nx), np.linspace(0.0, np.pi, ny))
+    bs = np.empty((ny, nx))
+    op(np.sin(X) * np.sin(Y) * ~fixed, bs)
+    br = rng.standard_normal((ny, nx)) * ~fixed
+    rhs = bs + br * (30.0 * np.linalg.norm(bs) / np.linalg.norm(br))
+    return R, mg, op, R._CoarseElastic(mg, op), rhs
+
+
+def test_two_level_gmres_error_test_takes_the_true_residual_of_the_step(monkeypatch):
+    # _fgmres_error_ok rebuilds the residual b - J x_k from the Arnoldi basis and the Givens
+    # rotations; its coarse correction against the step decides whether GMRES goes on
+    R, mg, op, cf, rhs = _error_test_case()
+    seen = []
+    norm = cf.coarse_error_norm
+
+    def spy(r):
+        seen.append(r.copy())
+        return norm(r)
+
+    monkeypatch.setattr(cf, "coarse_error_norm", spy)
+    x = np.empty_like(rhs)
+    k, ratio = R._fgmres(mg, rhs, x, op, 3e-2, 20, None, cf)
+    assert seen and ratio <= 3e-2
+    Jx = np.empty_like(rhs)
+    op(x, Jx)
+    true = rhs - Jx  # (the returned x is the one of the last test)
+    np.testing.assert_allclose(seen[-1], true, rtol=0, atol=1e-9 * np.abs(rhs).max())
+    # and the estimate is the coarse correction of that residual, against the step
+    e = np.empty_like(rhs)
+    y = R.lu_solve(cf.lu, cf.restrict(true).ravel().astype(cf.lu[0].dtype))
+    cf.prolong(y, e)
+    assert norm(true) == pytest.approx(np.linalg.norm(e), rel=1e-5)
+    assert np.linalg.norm(e) <= 3e-2 * np.linalg.norm(x)
+
+
+def test_two_level_gmres_goes_on_while_the_coarse_error_is_large(monkeypatch):
+    # an error test that fails (the coarse error estimate 1e3 x larger here) keeps GMRES going
+    # past the residual test, to a smaller error; without one, it stops at the residual test
+    R, mg, op, cf, rhs = _error_test_case(9)
+    xt = np.empty_like(rhs)
+    R._fgmres(mg, rhs, xt, op, 1e-12, 80, None, cf)
+    err = {}
+    norm = cf.coarse_error_norm
+    for name, scale in (("none", None), ("strict", 1e3)):
+        if scale is None:
+            monkeypatch.setattr(R, "_fgmres_error_ok", lambda *a: True)
+        else:
+            monkeypatch.undo()
+            monkeypatch.setattr(cf, "coarse_error_norm", lambda r: scale * norm(r))
+        x = np.empty_like(rhs)
+        k, ratio = R._fgmres(mg, rhs, x, op, 3e-2, 20, None, cf)
+        err[name] = (k, ratio, np.linalg.norm(x - xt) / np.linalg.norm(xt))
+    assert err["strict"][0] > err["none"][0]
+    # it stopped where the (scaled) test held, on the true residual of its step
+    Jx = np.empty_like(rhs)
+    op(x, Jx)
+    assert err["strict"][0] == 20 or 1e3 * norm(rhs - Jx) <= 3e-2 * np.linalg.norm(x) * (1 + 1e-6)
+    assert err["strict"][2] < 0.1 * err["none"][2]
+
+
 def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
     # _fgmres with the coarse elastic correction in its preconditioner (one more Newton-operator
     # product per iteration) must return the same step as with the V-cycle alone, to the

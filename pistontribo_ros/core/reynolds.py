@@ -1992,6 +1992,13 @@ class _CoarseElastic:
         out[...] = (self.Px @ (self.Py @ Y.reshape(self.nyc, self.nxc)).T).T
         out *= self.free
 
+    def coarse_error_norm(self, r):
+        """|P Jc^-1 R r|: the coarse correction of a residual r (the error test of _fgmres)."""
+        lu = self.lu
+        y = lu_solve(lu, self.restrict(r).ravel().astype(lu[0].dtype), check_finite=False)
+        self.prolong(y, self.e)
+        return float(np.linalg.norm(self.e))
+
     def precondition(self, v, z):
         """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
         lu = self.lu
@@ -2001,6 +2008,33 @@ class _CoarseElastic:
         np.subtract(v, self.t, out=self.t)
         self.mg.smooth_fine(self.t, self.e, symmetric=True)
         z += self.e
+
+
+def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
+    """The error test of a two-level GMRES solve (_fgmres) once its residual test holds after
+    iteration k: the smooth part of the step's error, estimated as the coarse correction of the
+    residual, |P Jc^-1 R r_k|, is at most ``rtol`` of the step |x_k|.
+
+    Why: the residual test misses the smooth part of the step when the right-hand side is
+    dominated by rough components, which cost little of the step and which the preconditioner
+    removes at once (active-set changes at a cavitation boundary).  A bench-like 1800x180 Newton
+    system met the residual test (3e-2) after 2 GMRES iterations with its step 69 % off (coarse
+    nodes spread by a linspace) or 9 % off (uniform ones); with this test it takes 1-2 more, and
+    the solve one Newton iteration less (4 / 11-13 -> 3 / 10-11 Newton / GMRES iterations, 543 ->
+    456 ms, /tmp/s24/alt.py).  The residual r_k = |g_k+1| V_k+2 Q^T e_k+1 comes from the Arnoldi
+    basis (Q: the Givens rotations), so the test costs two short stack products, a restriction, a
+    coarse solve and a prolongation (about 7 ms at 1800x180), not a Newton-operator product."""
+    n = coarse.free.size
+    q = np.zeros(k + 2)
+    q[k + 1] = g[k + 1]
+    for i in range(k, -1, -1):  # Q^T: the rotations' transposes, last first
+        a, c = q[i], q[i + 1]
+        q[i] = cs[i] * a - sn[i] * c
+        q[i + 1] = sn[i] * a + cs[i] * c
+    r = (q @ V[: k + 2])[:n]
+    y = np.linalg.solve(np.triu(H[: k + 1, : k + 1]), g[: k + 1])
+    xn = float(np.linalg.norm(y @ Z[: k + 1, :n]))
+    return coarse.coarse_error_norm(r.reshape(coarse.free.shape)) <= rtol * xn
 
 
 def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coarse=None, coarse_after=None):
@@ -2074,9 +2108,12 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
         g[k + 1] = -sn[k] * g[k]
         g[k] = cs[k] * g[k]
         k_used = k + 1
-        if (abs(g[k + 1]) <= rtol * bn and k + 1 >= _GM_MIN_ITER) or hn == 0.0:
+        if hn == 0.0:
             break
         w *= 1.0 / hn
+        if abs(g[k + 1]) <= rtol * bn and k + 1 >= _GM_MIN_ITER:
+            if coarse is None or m or k + 1 == maxit or _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
+                break
     if k_used == 0:
         return 0, 1.0
     y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])

@@ -1302,12 +1302,8 @@ def test_two_level_gmres_goes_on_while_the_coarse_error_is_large(monkeypatch):
     R._fgmres(mg, rhs, xt, op, 1e-12, 80, None, cf)
     err = {}
     norm = cf.coarse_error_norm
-    for name, scale in (("none", None), ("strict", 1e3)):
-        if scale is None:
-            monkeypatch.setattr(R, "_fgmres_error_ok", lambda *a: True)
-        else:
-            monkeypatch.undo()
-            monkeypatch.setattr(cf, "coarse_error_norm", lambda r: scale * norm(r))
+    for name, scale in (("none", 0.0), ("strict", 1e3)):  # (0: the test always holds)
+        monkeypatch.setattr(cf, "coarse_error_norm", lambda r: scale * norm(r))
         x = np.empty_like(rhs)
         k, ratio = R._fgmres(mg, rhs, x, op, 3e-2, 20, None, cf)
         err[name] = (k, ratio, np.linalg.norm(x - xt) / np.linalg.norm(xt))

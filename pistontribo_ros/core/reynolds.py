@@ -2021,9 +2021,11 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
     system met the residual test (3e-2) after 2 GMRES iterations with its step 69 % off (coarse
     nodes spread by a linspace) or 9 % off (uniform ones); with this test it takes 1-2 more, and
     the solve one Newton iteration less (4 / 11-13 -> 3 / 10-11 Newton / GMRES iterations, 543 ->
-    456 ms, /tmp/s24/alt.py).  The residual r_k = |g_k+1| V_k+2 Q^T e_k+1 comes from the Arnoldi
+    456 ms, /tmp/s24/alt.py).  The residual r_k = g_k+1 V_k+2 Q^T e_k+1 comes from the Arnoldi
     basis (Q: the Givens rotations), so the test costs two short stack products, a restriction, a
-    coarse solve and a prolongation (about 7 ms at 1800x180), not a Newton-operator product."""
+    coarse solve and a prolongation (about 7 ms at 1800x180), not a Newton-operator product.
+    Returns the step x_k (the stack's combination, which _fgmres returns when the test holds)
+    if the test holds, else None."""
     n = coarse.free.size
     q = np.zeros(k + 2)
     q[k + 1] = g[k + 1]
@@ -2033,8 +2035,9 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
         q[i + 1] = sn[i] * a + cs[i] * c
     r = (q @ V[: k + 2])[:n]
     y = np.linalg.solve(np.triu(H[: k + 1, : k + 1]), g[: k + 1])
-    xn = float(np.linalg.norm(y @ Z[: k + 1, :n]))
-    return coarse.coarse_error_norm(r.reshape(coarse.free.shape)) <= rtol * xn
+    sol = y @ Z[: k + 1]
+    ok = coarse.coarse_error_norm(r.reshape(coarse.free.shape)) <= rtol * float(np.linalg.norm(sol[:n]))
+    return sol if ok else None
 
 
 def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coarse=None, coarse_after=None):
@@ -2070,6 +2073,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
     cs = np.zeros(maxit)
     sn = np.zeros(maxit)
     k_used = 0
+    sol = None  # (the step, when the error test built it)
     for k in range(maxit):
         zk = Z[k, :n].reshape(ny, nx)
         if coarse is None and make_coarse is not None and k == coarse_after:
@@ -2112,12 +2116,16 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
             break
         w *= 1.0 / hn
         if abs(g[k + 1]) <= rtol * bn and k + 1 >= _GM_MIN_ITER:
-            if coarse is None or m or k + 1 == maxit or _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
+            if coarse is None or m or k + 1 == maxit:
+                break
+            sol = _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol)
+            if sol is not None:
                 break
     if k_used == 0:
         return 0, 1.0
-    y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
-    sol = y @ Z[:k_used]
+    if sol is None:
+        y = np.linalg.solve(np.triu(H[:k_used, :k_used]), g[:k_used])
+        sol = y @ Z[:k_used]
     x += sol[:n].reshape(ny, nx)
     if m:
         border.dc[:] = sol[n:]

@@ -2020,10 +2020,12 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
     removes at once (active-set changes at a cavitation boundary).  A bench-like 1800x180 Newton
     system met the residual test (3e-2) after 2 GMRES iterations with its step 69 % off (coarse
     nodes spread by a linspace) or 9 % off (uniform ones); with this test it takes 1-2 more, and
-    the solve one Newton iteration less (4 / 11-13 -> 3 / 10-11 Newton / GMRES iterations, 543 ->
-    456 ms, /tmp/s24/alt.py).  The residual r_k = g_k+1 V_k+2 Q^T e_k+1 comes from the Arnoldi
-    basis (Q: the Givens rotations), so the test costs two short stack products, a restriction, a
-    coarse solve and a prolongation (about 7 ms at 1800x180), not a Newton-operator product.
+    the solve one Newton iteration less (4 / 11-13 -> 3 / 10-11 Newton / GMRES iterations, 520.7
+    -> 456.7 ms, medians of 12 alternated in one process, /tmp/s24/alt.py).  The residual
+    r_k = g_k+1 V_k+2 Q^T e_k+1 comes from the Arnoldi basis (Q: the Givens rotations), so the
+    test costs two short stack products, a restriction, a coarse solve and a prolongation (about
+    5 ms a call at 1800x180, cProfile of 6 bench-like solves, /tmp/s24/prof.py), not a
+    Newton-operator product.
     Returns the step x_k (the stack's combination, which _fgmres returns when the test holds)
     if the test holds, else None."""
     n = coarse.free.size

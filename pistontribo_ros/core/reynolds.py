@@ -1992,18 +1992,20 @@ class _CoarseElastic:
         out[...] = (self.Px @ (self.Py @ Y.reshape(self.nyc, self.nxc)).T).T
         out *= self.free
 
+    def coarse_correct(self, v, out):
+        """out = P Jc^-1 R v (the coarse solve in the LU's precision)."""
+        lu = self.lu
+        y = lu_solve(lu, self.restrict(v).ravel().astype(lu[0].dtype), check_finite=False)
+        self.prolong(y, out)
+
     def coarse_error_norm(self, r):
         """|P Jc^-1 R r|: the coarse correction of a residual r (the error test of _fgmres)."""
-        lu = self.lu
-        y = lu_solve(lu, self.restrict(r).ravel().astype(lu[0].dtype), check_finite=False)
-        self.prolong(y, self.e)
+        self.coarse_correct(r, self.e)
         return float(np.linalg.norm(self.e))
 
     def precondition(self, v, z):
         """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
-        lu = self.lu
-        y = lu_solve(lu, self.restrict(v).ravel().astype(lu[0].dtype), check_finite=False)
-        self.prolong(y, z)
+        self.coarse_correct(v, z)
         self.op(z, self.t, self.coarse_x)
         np.subtract(v, self.t, out=self.t)
         self.mg.smooth_fine(self.t, self.e, symmetric=True)

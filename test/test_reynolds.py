@@ -714,12 +714,16 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
         sweep_yd, res_yd = getattr(R, "_zebra_sweep_yd" + sfx), getattr(R, "_residual_op_yd" + sfx)
         e_band = rng.standard_normal((ny, nx))
         e_yd = e_band.copy()
+        # (the general factors on every line: plain all False; the compact ones are
+        # test_compact_single_precision_line_factors_...)
+        compact = (np.zeros((ny, 1)), np.zeros((ny, 1, R._PLAIN_B), np.float32),
+                   np.zeros((ny, 1, R._PLAIN_B), np.float32), np.zeros(ny, dtype=bool))
         for color in (0, 1, 1, 0):
             if b == 1:
                 sweep(W, Bm, Bp, rhs, e_band, color)
             else:
                 sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e_band, color)
-            sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e_yd, color)
+            sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e_yd, color, *compact)
         np.testing.assert_allclose(e_yd, e_band, rtol=1e-12, atol=1e-12 * np.abs(e_band).max())
         r_band = np.empty((ny, nx))
         r_yd = np.empty((ny, nx))
@@ -769,7 +773,10 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
                 mg.residual(L, rhs, e, half, c)
                 assert np.array_equal(half[c::2], full[c::2]) and np.abs(full[c::2]).max() > 1e-3
                 assert not half[1 - c::2].any()
-                assert np.abs(full[1 - c::2]).max() <= 1e-12 * np.abs(full[c::2]).max()
+                # (the fine level's lines of b > 1 solved with single-precision factors)
+                lim = 1e-6 if (L is L0 and b > 1) else 1e-12
+                assert np.abs(full[1 - c::2]).max() <= lim * np.abs(full[c::2]).max()
+    assert b == 1 or L0.plain.all()  # (these lines are diagonally dominant)
 
 
 def test_row_max_abs_kernel_equals_numpy_and_keeps_nan():
@@ -839,6 +846,79 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     np.testing.assert_array_equal(p_new, ref_lim)
     assert np.any(ref_lim != ref_new)  # the limit acted on some free node
     assert rows[:, 0].max() == np.abs(ref_lim - p).max() and rows[:, 1].max() == ref_lim.max()
+
+
+@pytest.mark.parametrize("serial", [False, True])
+@pytest.mark.parametrize("b", [2, 4])
+def test_compact_single_precision_line_factors_take_the_lines_without_a_row_swap(b, serial):
+    # the fine level's lines that swap no row keep single-precision factors scaled by the
+    # pivots (_factor_lines_yd); the others keep the general double-precision ones.  The sweep
+    # with them is the double-precision sweep up to single precision's rounding on the compact
+    # lines, and the same numbers on the others
+    from pistontribo_ros.core import reynolds as R
+    sfx = "_s" if serial else ""
+    rng = np.random.default_rng(20 + b)
+    ny, nx, nb = 9, 57, 2 * b + 1
+    B0 = rng.uniform(-1.0, 1.0, (ny, nx, nb))
+    swapping = np.array([j % 3 == 1 for j in range(ny)])  # not dominant: these swap rows
+    B0[:, :, b] = np.where(swapping[:, None], 0.05 * B0[:, :, b], 2.0 * nb)
+    for i in range(b):  # (the band's entries beyond the line's ends are zero)
+        B0[:, i, :b - i] = 0.0
+        B0[:, nx - 1 - i, nb - (b - i):] = 0.0
+    ym = -rng.uniform(0.0, 0.5, (ny, nx))
+    yp = -rng.uniform(0.0, 0.5, (ny, nx))
+    W = np.zeros((ny, nx, 3 * b + 1))
+    Lm = np.zeros((ny, nx, b))
+    piv = np.zeros((ny, nx), dtype=np.int64)
+    ubw = np.zeros(ny, dtype=np.int64)
+    D = np.zeros((ny, nx))
+    U32, L32 = (np.zeros((ny, nx, R._PLAIN_B), np.float32) for _ in range(2))
+    plain = np.zeros(ny, dtype=bool)
+    getattr(R, "_factor_lines_yd" + sfx)(B0, b, W, Lm, piv, ubw, D, U32, L32, plain)
+    np.testing.assert_array_equal(plain, ~swapping)
+    assert not W[plain].any() and not Lm[plain].any()  # (not written)
+    # the general factors of every line, for the reference sweep
+    Wr, Lmr, pivr, ubwr = np.zeros_like(W), np.zeros_like(Lm), np.zeros_like(piv), np.zeros_like(ubw)
+    R._factor_lines(B0, b, Wr, Lmr, pivr, ubwr)
+    np.testing.assert_array_equal(W[~plain], Wr[~plain])
+    np.testing.assert_array_equal(piv[~plain], pivr[~plain])
+    np.testing.assert_array_equal(ubw, ubwr)
+    # each compact line, solved alone, against a dense solve
+    for j in np.flatnonzero(plain):
+        A = np.zeros((nx, nx))
+        for i in range(nx):
+            for k in range(nb):
+                if 0 <= i + k - b < nx:
+                    A[i, i + k - b] = B0[j, i, k]
+        Lf = np.eye(nx)
+        Uf = np.zeros((nx, nx))
+        for i in range(nx):
+            Uf[i, i] = 1.0 / D[j, i]
+            for k in range(1, b + 1):
+                if i - k >= 0:
+                    Lf[i, i - k] = L32[j, i, k - 1]
+                if i + k < nx:
+                    Uf[i, i + k] = U32[j, i, k - 1] / D[j, i]
+        assert not U32[j, :, b:].any() and not L32[j, :, b:].any()
+        np.testing.assert_allclose(Lf @ Uf, A, rtol=0, atol=1e-6 * np.abs(A).max())
+    rhs = rng.standard_normal((ny, nx))
+    e_c = np.zeros((ny, nx))
+    e_d = np.zeros((ny, nx))
+    none = np.zeros(ny, dtype=bool)
+    sweep = getattr(R, "_zebra_sweep_yd" + sfx)
+    for color in (0, 1, 1, 0):
+        sweep(W, Lm, piv, ubw, ym, yp, b, rhs, e_c, color, D, U32, L32, plain)
+        sweep(Wr, Lmr, pivr, ubwr, ym, yp, b, rhs, e_d, color, D, U32, L32, none)
+    # (single precision's 6e-8 through lines of condition ~10 and four half sweeps)
+    np.testing.assert_allclose(e_c, e_d, rtol=0, atol=1e-5 * np.abs(e_d).max())
+    assert np.abs(e_c - e_d).max() > 0.0  # (the compact lines did take the single-precision factors)
+    # the lines of colour 0, solved by the last half sweep, satisfy their equations: to
+    # rounding on the general lines, to single precision on the compact ones
+    res = np.empty((ny, nx))
+    R._residual_op_yd(B0, ym, yp, b, rhs, e_c, res)
+    for j in range(0, ny, 2):
+        lim = 1e-12 if swapping[j] else 1e-6
+        assert np.abs(res[j]).max() <= lim * np.abs(rhs).max() * 10, j
 
 
 @pytest.mark.parametrize("dominant", [False, True])

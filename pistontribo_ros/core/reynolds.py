@@ -642,8 +642,83 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out, color=-1):
 # level reads 2 numbers per node for it instead of 2 (2b + 1); Galerkin coarse levels have full
 # bands.  test_reynolds checks each against its banded twin.
 
+_PLAIN_B = 4  # widest band of the compact line factors (the elastic Newton systems' b = 2 + 2)
+
+
 @njit(cache=True, parallel=True)
-def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color):
+def _factor_lines_yd(B0, b, W, Lm, piv, ubw, D, U32, L32, plain):
+    """_factor_lines of the fine level, with compact single-precision factors of the lines
+    that swap no row (plain[j]) when 1 < b <= _PLAIN_B: D[j, i] = 1 / U_ii (double),
+    U32[j, i, k - 1] = U_i,i+k / U_ii and L32[j, i, k - 1] = L_i,i-k for k = 1..b (single,
+    zero for k > b; row-oriented L, for the forward pass fused with the sweep's gather).  Those
+    lines' general factors (W, Lm, piv) are not written; lines that swap, or whose scaled
+    factors leave single precision's range, keep them (plain[j] False).  Each line is factored
+    in a scratch of its own.
+
+    Why (with _zebra_sweep_yd): the sweep's general band solve is a chain of dependent
+    multiply-adds with a division per node, and read 13 + 4 doubles of factors and a pivot
+    index per node (46 MB at 1800x180, beyond the L3 cache); the compact factors are 9
+    numbers a node, and the sweep's passes keep the last 4 unknowns in registers with the
+    newest one subtracted last, so that one fused multiply-add per node is on the chain.  The
+    sweep is a smoother of a preconditioner (the flexible GMRES of the Newton step, or a
+    V-cycle whose residual is double precision), which the factors' rounding (6e-8 relative)
+    does not reach: test_reynolds bounds the sweep's difference from the double-precision one.
+    No line of the bench's or the ring pack's Newton systems swaps a row (their lines are
+    diagonally dominant)."""
+    ny, nx, nb = B0.shape
+    nw = 3 * b + 1
+    big = 1e30
+    compact = b > 1 and b <= _PLAIN_B
+    for j in prange(ny):
+        Ws = np.zeros((nx, nw))
+        Ls = np.zeros((nx, b))
+        ps = np.empty(nx, dtype=np.int64)
+        B0j = B0[j]
+        for i in range(nx):
+            for k in range(nb):
+                Ws[i, k] = B0j[i, k]
+        u = _band_lu(Ws, Ls, ps, nx, b)
+        ok = compact and u == b
+        if ok:
+            for i in range(nx):
+                if ps[i] != i:
+                    ok = False
+                    break
+        if ok:
+            Dj = D[j]
+            Uj = U32[j]
+            Lj = L32[j]
+            for i in range(nx):
+                d = 1.0 / Ws[i, b]
+                Dj[i] = d
+                for k in range(1, _PLAIN_B + 1):
+                    v = Ws[i, b + k] * d if k <= b else 0.0
+                    lv = Ls[i - k, k - 1] if (k <= b and i >= k) else 0.0
+                    if not (abs(v) < big and abs(lv) < big and abs(d) < 1e300):
+                        ok = False
+                    Uj[i, k - 1] = v
+                    Lj[i, k - 1] = lv
+                if not ok:
+                    break
+        plain[j] = ok
+        ubw[j] = u
+        if not ok:
+            Wj = W[j]
+            Lmj = Lm[j]
+            pj = piv[j]
+            for i in range(nx):
+                for k in range(nw):
+                    Wj[i, k] = Ws[i, k]
+                for k in range(b):
+                    Lmj[i, k] = Ls[i, k]
+                pj[i] = ps[i]
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"})
+def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color, D, U32, L32, plain):
+    """x-line Gauss-Seidel of the fine level on the lines j = color, color + 2, ...: the
+    compact factors of _factor_lines_yd on the lines plain[j], else the general ones.
+    (``contract``: multiply-adds fused.)"""
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
     for jj in prange(nl):
@@ -662,6 +737,27 @@ def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color):
                 ej[i] = y
             for i in range(nx - 2, -1, -1):
                 ej[i] -= Wj[i, 2] * ej[i + 1]
+        elif plain[j]:  # gather fused with the forward pass (unit L), then U, in place
+            Lj = L32[j]
+            Uj = U32[j]
+            Dj = D[j]
+            x1 = x2 = x3 = x4 = 0.0  # the last 4 unknowns (the newest subtracted last)
+            for i in range(nx):
+                s = (rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
+                     - Lj[i, 3] * x4 - Lj[i, 2] * x3 - Lj[i, 1] * x2) - Lj[i, 0] * x1
+                ej[i] = s
+                x4 = x3
+                x3 = x2
+                x2 = x1
+                x1 = s
+            x1 = x2 = x3 = x4 = 0.0
+            for i in range(nx - 1, -1, -1):
+                s = (ej[i] * Dj[i] - Uj[i, 3] * x4 - Uj[i, 2] * x3 - Uj[i, 1] * x2) - Uj[i, 0] * x1
+                ej[i] = s
+                x4 = x3
+                x3 = x2
+                x2 = x1
+                x1 = s
         else:  # gathered into e[j] (its own gather reads only the neighbour lines), solved in place
             for i in range(nx):
                 ej[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
@@ -1312,7 +1408,8 @@ def _serial_twin(kernel):
     g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_s", f.__defaults__, f.__closure__)
     g.__qualname__ = f.__qualname__ + "_s"
     g.__module__ = f.__module__
-    return njit(cache=True)(g)
+    # (the same arithmetic: the kernel's fastmath flags, e.g. fused multiply-adds, carry over)
+    return njit(cache=True, fastmath=kernel.targetoptions.get("fastmath", False))(g)
 
 
 _zebra_sweep_s = _serial_twin(_zebra_sweep)
@@ -1334,6 +1431,7 @@ _lcp_lines_s = _serial_twin(_lcp_lines)
 _zebra_sweep_tri_s = _serial_twin(_zebra_sweep_tri)
 _residual_op_tri_s = _serial_twin(_residual_op_tri)
 _zebra_sweep_yd_s = _serial_twin(_zebra_sweep_yd)
+_factor_lines_yd_s = _serial_twin(_factor_lines_yd)
 _phi_rows_s = _serial_twin(_phi_rows)
 _active_set_s = _serial_twin(_active_set)
 _take_step_s = _serial_twin(_take_step)
@@ -1350,7 +1448,7 @@ class _Level:
     are then (ny, nx, 1) views of ym, yp (for _galerkin).  Galerkin coarse levels have full
     (2b + 1)-bands in Bm, Bp."""
     __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
-                 "yd", "B0u", "ymu", "ypu")
+                 "yd", "B0u", "ymu", "ypu", "D", "U32", "L32", "plain")
 
     def __init__(self, ny, nx, b, fine=False):
         nb = 2 * b + 1
@@ -1377,6 +1475,13 @@ class _Level:
         self.Lm = np.zeros((ny, nx, max(b, 1)))
         self.piv = np.zeros((ny, nx), dtype=np.int64)
         self.ubw = np.zeros(ny, dtype=np.int64)  # upper bandwidth of each line's U (banded LU)
+        # the fine level's compact single-precision factors of the lines without a row swap
+        # (_factor_lines_yd; b > 1), which plain marks
+        m = nx if (fine and 1 < b <= _PLAIN_B) else 1
+        self.D = np.zeros((ny, m))
+        self.U32 = np.zeros((ny, m, _PLAIN_B), dtype=np.float32)
+        self.L32 = np.zeros((ny, m, _PLAIN_B), dtype=np.float32)
+        self.plain = np.zeros(ny, dtype=np.bool_)
         self.rhs = np.zeros((ny, nx))
         self.e = np.zeros((ny, nx))
         self.res = np.zeros((ny, nx))
@@ -1407,7 +1512,11 @@ class _Multigrid:
         Galerkin products and coarse factors were a tenth of a warm 1800x180 solve."""
         b = self.b
         L0 = self.levels[0]
-        (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
+        if b > 1:
+            (_factor_lines_yd if L0.par else _factor_lines_yd_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw, L0.D,
+                                                                 L0.U32, L0.L32, L0.plain)
+        else:
+            (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
         if coarse:
             self.coarse_stale = True
 
@@ -1451,7 +1560,7 @@ class _Multigrid:
         if L.yd:
             k = _zebra_sweep_yd if L.par else _zebra_sweep_yd_s
             for c in order:
-                k(L.W, L.Lm, L.piv, L.ubw, L.ym, L.yp, self.b, rhs, e, c)
+                k(L.W, L.Lm, L.piv, L.ubw, L.ym, L.yp, self.b, rhs, e, c, L.D, L.U32, L.L32, L.plain)
             return
         if self.b == 1:
             k = _zebra_sweep_tri if L.par else _zebra_sweep_tri_s

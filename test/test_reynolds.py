@@ -921,6 +921,29 @@ def test_compact_single_precision_line_factors_take_the_lines_without_a_row_swap
         assert np.abs(res[j]).max() <= lim * np.abs(rhs).max() * 10, j
 
 
+@pytest.mark.parametrize("serial", [False, True])
+def test_hat_prolongation_and_restriction_equal_the_hat_matrices(serial):
+    # the two-level preconditioner's fused kernels against the dense hat matrices, with a
+    # shorter last interval on both axes (as _coarse_nodes gives) and a masked free set
+    from pistontribo_ros.core import reynolds as R
+    sfx = "_s" if serial else ""
+    rng = np.random.default_rng(4)
+    ny, nx = 12, 40
+    hy, hx = R._Hats(ny, R._coarse_nodes(ny, 2)), R._Hats(nx, R._coarse_nodes(nx, 6))
+    assert hy.nodes[-1] - hy.nodes[-2] == 1 and hx.nodes[-1] - hx.nodes[-2] == 3
+    Py, Px = hy.matrix(), hx.matrix()
+    free = (rng.uniform(size=(ny, nx)) > 0.3).astype(float)
+    Y = rng.standard_normal((len(hy.nodes), len(hx.nodes)))
+    out = np.full((ny, nx), np.nan)
+    getattr(R, "_prolong_hats" + sfx)(Y, hy.k, hy.t, hx.nodes, free, out)
+    np.testing.assert_allclose(out, (Py @ Y @ Px.T) * free, rtol=1e-14, atol=1e-14)
+    v = rng.standard_normal((ny, nx))
+    for masked in (True, False):
+        rc = np.full(Y.shape, np.nan)
+        getattr(R, "_restrict_hats" + sfx)(v, free, masked, hy.k, hy.t, hx.nodes, np.empty((ny, len(hx.nodes))), rc)
+        np.testing.assert_allclose(rc, Py.T @ (v * free if masked else v) @ Px, rtol=1e-13, atol=1e-13)
+
+
 @pytest.mark.parametrize("dominant", [False, True])
 @pytest.mark.parametrize("b", [2, 4])
 def test_banded_line_lu_with_pivoting_solves_each_line_exactly(b, dominant):
@@ -1279,7 +1302,7 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system(monk
         # (97 x 7: every line; x-hats 8 fine nodes apart, b + 4; 127 x 12: 2 lines and 9 nodes apart)
         assert (nyc, nxc) == shape
         free = op.mask.ravel() > 0
-        P = np.kron(cf.Py.toarray(), cf.Px.toarray()) * free[:, None]
+        P = np.kron(cf.hy.matrix(), cf.hx.matrix()) * free[:, None]
         zero = np.zeros((ny, nx))
         out = np.empty((ny, nx))
         JP = np.empty((nx * ny, nyc * nxc))
@@ -1313,8 +1336,8 @@ def test_coarse_elastic_space_is_the_galerkin_operator_of_the_newton_system(monk
             continue
         # hats on free interior nodes (rows: also the upwind stencil inside the grid)
         ja, ia = np.divmod(np.arange(nyc * nxc), nxc)
-        xc = np.argmax(cf.Px.toarray(), axis=0)  # the coarse nodes' fine x index
-        yc = np.argmax(cf.Py.toarray(), axis=0)
+        xc = np.argmax(cf.hx.matrix(), axis=0)  # the coarse nodes' fine x index
+        yc = np.argmax(cf.hy.matrix(), axis=0)
         sy = yc[1] - yc[0]  # (the support of a whole hat: the table's; the last one may be clipped)
         inner = np.array([1 <= i <= nxc - 3 and 1 <= j <= nyc - 2
                           and not fixed[yc[j] - sy + 1:yc[j] + sy, xc[i - 1]:xc[i + 1] + 1].any()

@@ -150,7 +150,6 @@ from typing import Sequence
 import numpy as np
 from numba import njit, prange
 from scipy.linalg import lu_factor, lu_solve
-from scipy.sparse import csr_matrix
 
 from .elastic import ElasticInfluence
 from .errors import SolverInputError
@@ -667,51 +666,77 @@ def _factor_lines_yd(B0, b, W, Lm, piv, ubw, D, U32, L32, plain):
     diagonally dominant)."""
     ny, nx, nb = B0.shape
     nw = 3 * b + 1
-    big = 1e30
     compact = b > 1 and b <= _PLAIN_B
     for j in prange(ny):
-        Ws = np.zeros((nx, nw))
-        Ls = np.zeros((nx, b))
-        ps = np.empty(nx, dtype=np.int64)
+        Ws = np.empty((nx, nw))
         B0j = B0[j]
         for i in range(nx):
             for k in range(nb):
                 Ws[i, k] = B0j[i, k]
-        u = _band_lu(Ws, Ls, ps, nx, b)
-        ok = compact and u == b
-        if ok:
-            for i in range(nx):
-                if ps[i] != i:
-                    ok = False
-                    break
-        if ok:
-            Dj = D[j]
-            Uj = U32[j]
-            Lj = L32[j]
-            for i in range(nx):
-                d = 1.0 / Ws[i, b]
-                Dj[i] = d
-                for k in range(1, _PLAIN_B + 1):
-                    v = Ws[i, b + k] * d if k <= b else 0.0
-                    lv = Ls[i - k, k - 1] if (k <= b and i >= k) else 0.0
-                    if not (abs(v) < big and abs(lv) < big and abs(d) < 1e300):
-                        ok = False
-                    Uj[i, k - 1] = v
-                    Lj[i, k - 1] = lv
-                if not ok:
-                    break
-        plain[j] = ok
-        ubw[j] = u
-        if not ok:
-            Wj = W[j]
-            Lmj = Lm[j]
-            pj = piv[j]
-            for i in range(nx):
-                for k in range(nw):
-                    Wj[i, k] = Ws[i, k]
-                for k in range(b):
-                    Lmj[i, k] = Ls[i, k]
-                pj[i] = ps[i]
+        if compact and _band_lu_plain(Ws, nx, b, D[j], U32[j], L32[j]):
+            plain[j] = True
+            ubw[j] = b
+            continue
+        plain[j] = False
+        for i in range(nx):
+            for k in range(nb):
+                Ws[i, k] = B0j[i, k]
+            for k in range(nb, nw):
+                Ws[i, k] = 0.0
+        Lmj = Lm[j]
+        for i in range(nx):
+            for k in range(b):
+                Lmj[i, k] = 0.0
+        ubw[j] = _band_lu(Ws, Lmj, piv[j], nx, b)
+        Wj = W[j]
+        for i in range(nx):
+            for k in range(nw):
+                Wj[i, k] = Ws[i, k]
+
+
+@njit(cache=True)
+def _band_lu_plain(Ws, n, b, D, U32, L32):
+    """The banded LU of _band_lu for a line on which partial pivoting swaps no row, written as
+    the compact factors of _factor_lines_yd; False (the factors partly written) as soon as a
+    column would swap (an entry below the pivot larger in magnitude: _band_lu's choice), the
+    pivot is zero or a scaled factor leaves single precision's range.  ``Ws[i, k]`` =
+    A[i, i + k - b] for k = 0..2b (overwritten).  Without a swap there is no fill, and the
+    eliminations are _band_lu's, with the multipliers by the pivot's inverse (|l| <= 1: partial
+    pivoting's own bound)."""
+    big = 1e30
+    for c in range(n):
+        d = Ws[c, b]
+        if d == 0.0:
+            return False
+        ad = abs(d)
+        inv = 1.0 / d
+        if not abs(inv) < 1e300:
+            return False
+        D[c] = inv
+        for q in range(1, b + 1):
+            r = c + q
+            if r >= n:
+                break
+            a = Ws[r, b - q]
+            if abs(a) > ad:
+                return False
+            l = a * inv
+            L32[r, q - 1] = l
+            if l != 0.0:
+                for t in range(1, b + 1):
+                    Ws[r, b - q + t] -= l * Ws[c, b + t]
+        for t in range(1, _PLAIN_B + 1):
+            v = Ws[c, b + t] * inv if (t <= b and c + t < n) else 0.0
+            if not abs(v) < big:
+                return False
+            U32[c, t - 1] = v
+    for r in range(min(b, n)):  # (the multipliers of the columns before the line's start)
+        for q in range(r + 1, _PLAIN_B + 1):
+            L32[r, q - 1] = 0.0
+    for r in range(n):
+        for q in range(b + 1, _PLAIN_B + 1):
+            L32[r, q - 1] = 0.0
+    return True
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})
@@ -1807,12 +1832,97 @@ def _hat_matrix(n, nodes):
     return P
 
 
-def _sparse_hats(Py, Px):
-    """The hat matrices and their transposes as CSR (Py, Py^T, Px, Px^T) for the coarse
-    space's restriction and prolongation: each fine row holds at most 2 of the 91 (y) / 33 (x)
-    coarse columns at 1800x180, where the dense restriction took 5.8 ms on one BLAS thread and
-    the sparse one 2.0-2.2 ms (the prolongation 2.2-2.4 ms either way)."""
-    return csr_matrix(Py), csr_matrix(Py.T), csr_matrix(Px), csr_matrix(Px.T)
+class _Hats:
+    """Linear hats on the coarse ``nodes`` of an axis of ``n`` fine nodes: fine node i lies in
+    the coarse interval k[i] (between nodes k[i] and k[i] + 1) at weight t[i] of its right node
+    (the last node in the last interval at t = 1).  ``matrix()``: the (n, len(nodes)) hat
+    matrix (_hat_matrix)."""
+    __slots__ = ("n", "nodes", "k", "t")
+
+    def __init__(self, n, nodes):
+        self.n = int(n)
+        self.nodes = np.asarray(nodes, dtype=np.int64)
+        i = np.arange(self.n)
+        k = np.minimum(np.searchsorted(self.nodes, i, side="right") - 1, len(self.nodes) - 2)
+        self.k = k.astype(np.int64)
+        self.t = (i - self.nodes[k]) / (self.nodes[k + 1] - self.nodes[k])
+
+    def matrix(self):
+        return _hat_matrix(self.n, self.nodes)
+
+    @property
+    def nbytes(self):
+        return self.nodes.nbytes + self.k.nbytes + self.t.nbytes
+
+
+@njit(cache=True, parallel=True)
+def _prolong_hats(Y, ky, ty, xn, free, out):
+    """out = (P_y Y P_x^T) * free for the hats (ky, ty) along y (_Hats) and the coarse nodes
+    ``xn`` along x: each node's bilinear interpolation of the 4 coarse values around it, by
+    coarse intervals along x.
+
+    Why: the two sparse products, two transposes and the mask were 5 passes with temporaries
+    over the fine grid (1.4 ms a prolongation at 1800x180, 16 a solve); this is one."""
+    ny, nx = out.shape
+    nxc = Y.shape[1]
+    for j in prange(ny):
+        a = ky[j]
+        t = ty[j]
+        row = np.empty(nxc)
+        for c in range(nxc):
+            row[c] = (1.0 - t) * Y[a, c] + t * Y[a + 1, c]
+        fj = free[j]
+        oj = out[j]
+        for c in range(nxc - 1):
+            i0 = xn[c]
+            i1 = xn[c + 1]
+            y0 = row[c]
+            dy = (row[c + 1] - y0) / (i1 - i0)
+            for i in range(i0, i1):
+                oj[i] = (y0 + (i - i0) * dy) * fj[i]
+        oj[nx - 1] = row[nxc - 1] * fj[nx - 1]
+
+
+@njit(cache=True, parallel=True)
+def _restrict_hats(v, free, masked, ky, ty, xn, tmp, rc):
+    """rc = P_y^T (v * free) P_x (``masked``; else v alone) for the hats of _prolong_hats:
+    along x on each line (in parallel, into tmp: (ny, nxc)) by coarse intervals, the two
+    sums of each in registers, then along y."""
+    ny, nx = v.shape
+    nxc = rc.shape[1]
+    for j in prange(ny):
+        tj = tmp[j]
+        vj = v[j]
+        fj = free[j]
+        carry = 0.0  # (the right-node sum of the previous interval)
+        for c in range(nxc - 1):
+            i0 = xn[c]
+            i1 = xn[c + 1]
+            inv = 1.0 / (i1 - i0)
+            s0 = 0.0
+            s1 = 0.0
+            for i in range(i0, i1):
+                w = vj[i] * fj[i] if masked else vj[i]
+                q = (i - i0) * inv
+                s0 += (1.0 - q) * w
+                s1 += q * w
+            tj[c] = carry + s0
+            carry = s1
+        w = vj[nx - 1] * fj[nx - 1] if masked else vj[nx - 1]
+        tj[nxc - 1] = carry + w
+    for a in range(rc.shape[0]):
+        for c in range(nxc):
+            rc[a, c] = 0.0
+    for j in range(ny):
+        a = ky[j]
+        t = ty[j]
+        for c in range(nxc):
+            rc[a, c] += (1.0 - t) * tmp[j, c]
+            rc[a + 1, c] += t * tmp[j, c]
+
+
+_prolong_hats_s = _serial_twin(_prolong_hats)
+_restrict_hats_s = _serial_twin(_restrict_hats)
 
 
 def _coupling_reach(nodes, n, w):
@@ -1907,8 +2017,7 @@ class CoarseElasticCache:
         f = self._factor
         if f is None:
             return 0
-        return (sum(a.nbytes for a in (*f.lu, f.free0))
-                + sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in (f.Py, f.PyT, f.Px, f.PxT)))
+        return sum(a.nbytes for a in (*f.lu, f.free0)) + f.hy.nbytes + f.hx.nbytes
 
     def clear(self):
         self.hint = None
@@ -1937,11 +2046,11 @@ class _CoarseFactor:
     """The factorised coarse system of a :class:`_CoarseElastic`, kept by a
     :class:`CoarseElasticCache` for the next solve (without the solve's multigrid and operator)."""
 
-    __slots__ = ("lu", "Py", "PyT", "Px", "PxT", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv", "coarse_x")
+    __slots__ = ("lu", "hy", "hx", "nyc", "nxc", "free0", "elastic", "K", "u", "dtinv", "coarse_x")
 
     def __init__(self, coarse):
         op = coarse.op
-        self.lu, self.Py, self.PyT, self.Px, self.PxT = coarse.lu, coarse.Py, coarse.PyT, coarse.Px, coarse.PxT
+        self.lu, self.hy, self.hx = coarse.lu, coarse.hy, coarse.hx
         self.coarse_x = coarse.coarse_x
         self.nyc, self.nxc, self.free0 = coarse.nyc, coarse.nxc, coarse.free0
         self.elastic = weakref.ref(op.elastic)
@@ -2008,7 +2117,7 @@ class _CoarseElastic:
         xc = _coarse_nodes(nx, sx)
         nyc, nxc = len(yc), len(xc)
         nc = nyc * nxc
-        self.Py, self.PyT, self.Px, self.PxT = _sparse_hats(_hat_matrix(ny, yc), _hat_matrix(nx, xc))
+        self.hy, self.hx = _Hats(ny, yc), _Hats(nx, xc)
         self.free = L0.mask  # rewritten in place by _masked_copy: the hats follow the free set
         self.nyc, self.nxc = nyc, nxc
         self.coarse_x = max(1, sx // _COARSE_DEFL_PER_HAT)
@@ -2071,7 +2180,7 @@ class _CoarseElastic:
             return None
         self = cls.__new__(cls)
         self.mg, self.op = mg, op
-        self.Py, self.PyT, self.Px, self.PxT = factor.Py, factor.PyT, factor.Px, factor.PxT
+        self.hy, self.hx = factor.hy, factor.hx
         self.nyc, self.nxc, self.coarse_x = factor.nyc, factor.nxc, factor.coarse_x
         self.free = mg.fine.mask
         self.free0 = factor.free0
@@ -2093,13 +2202,18 @@ class _CoarseElastic:
         self.op = op
 
     def restrict(self, v, masked=True):
-        """Py^T (v * free) Px, (nyc, nxc)."""
-        return (self.PxT @ (self.PyT @ (v * self.free if masked else v)).T).T
+        """Py^T (v * free) Px, (nyc, nxc) (Py, Px: the hat matrices of hy, hx)."""
+        hy, hx = self.hy, self.hx
+        rc = np.empty((self.nyc, self.nxc))
+        k = _restrict_hats if v.size >= _PAR_MIN_NODES else _restrict_hats_s
+        k(v, self.free, masked, hy.k, hy.t, hx.nodes, np.empty((v.shape[0], self.nxc)), rc)
+        return rc
 
     def prolong(self, Y, out):
         """out = (Py Y Px^T) * free."""
-        out[...] = (self.Px @ (self.Py @ Y.reshape(self.nyc, self.nxc)).T).T
-        out *= self.free
+        hy, hx = self.hy, self.hx
+        k = _prolong_hats if out.size >= _PAR_MIN_NODES else _prolong_hats_s
+        k(Y.reshape(self.nyc, self.nxc), hy.k, hy.t, hx.nodes, self.free, out)
 
     def coarse_correct(self, v, out):
         """out = P Jc^-1 R v (the coarse solve in the LU's precision)."""

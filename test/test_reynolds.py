@@ -735,6 +735,59 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
         np.testing.assert_allclose(r_yd, r_band, rtol=1e-12, atol=1e-12 * np.abs(r_band).max())
 
 
+@pytest.mark.parametrize("u", [-0.9, 0.9])
+@pytest.mark.parametrize("dtinv", [0.0, 0.6])
+def test_assembled_ein_rows_equal_their_definition(u, dtinv):
+    # _assemble's rows (its table of the Couette near field on the nodes b .. nx - 1 - b, the
+    # general loops near the line ends) against the EIN Jacobian written out node by node:
+    # the Poiseuille 5-point operator, sum_q u ws_q (drho_m h_m delta_mn + rho_m K[n - m + r])
+    # over the upwind taps m of node i, and dtinv (drho_i hs_i delta_in + rho_i K[n - i + r])
+    from pistontribo_ros.core import reynolds as R
+    # (magnitudes of order 1, so that every term weighs in the comparison)
+    rng = np.random.default_rng(8)
+    ny, nx, r = 6, 31, 2
+    b = r + 2
+    dx, dy = 0.5, 0.7
+    Axf = rng.uniform(0.5, 2.0, (ny, nx - 1))
+    Ayf = rng.uniform(0.5, 2.0, (ny - 1, nx))
+    rho = rng.uniform(0.8, 1.2, (ny, nx))
+    drho = rng.uniform(0.5, 1.0, (ny, nx))
+    h = rng.uniform(0.5, 1.0, (ny, nx))
+    hs = rng.uniform(0.5, 1.0, (ny, nx))
+    K = rng.uniform(0.2, 1.0, 2 * r + 1)
+    B0 = np.full((ny, nx, 2 * b + 1), np.nan)
+    ym, yp, diag = (np.full((ny, nx), np.nan) for _ in range(3))
+    R._assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp, diag)
+    ms, ws = np.empty(3, dtype=np.int64), np.empty(3)
+    ref = np.zeros_like(B0)
+    for j in range(ny):
+        for i in range(nx):
+            if i in (0, nx - 1) or j in (0, ny - 1):
+                ref[j, i, b] = 1.0
+                continue
+            row = np.zeros(nx)
+            row[i] += (Axf[j, i] + Axf[j, i - 1]) / dx ** 2 + (Ayf[j, i] + Ayf[j - 1, i]) / dy ** 2
+            row[i + 1] -= Axf[j, i] / dx ** 2
+            row[i - 1] -= Axf[j, i - 1] / dx ** 2
+            for q in range(R._couette_weights(i, nx, u, dx, ms, ws)):
+                m = ms[q]
+                row[m] += u * ws[q] * drho[j, m] * h[j, m]
+                for n in range(max(0, m - r), min(nx, m + r + 1)):
+                    row[n] += u * ws[q] * rho[j, m] * K[n - m + r]
+            row[i] += dtinv * drho[j, i] * hs[j, i]
+            for n in range(max(0, i - r), min(nx, i + r + 1)):
+                row[n] += dtinv * rho[j, i] * K[n - i + r]
+            for k in range(2 * b + 1):  # (the entries the band keeps)
+                if 0 <= i + k - b < nx:
+                    ref[j, i, k] = row[i + k - b]
+            outside = np.ones(nx, dtype=bool)
+            outside[max(0, i - b):i + b + 1] = False
+            assert not row[outside].any()
+    np.testing.assert_allclose(B0, ref, rtol=1e-13, atol=1e-14)
+    np.testing.assert_array_equal(diag, B0[:, :, b])
+    np.testing.assert_allclose(ym[1:-1, 1:-1], -Ayf[:-1, 1:-1] / dy ** 2, rtol=1e-14)
+
+
 @pytest.mark.parametrize("b", [1, 3])
 def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
     # after a half sweep of the lines of one colour, those lines' equations hold (each line is

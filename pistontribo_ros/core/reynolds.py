@@ -918,6 +918,26 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp,
     idx2 = 1.0 / (dx * dx)
     idy2 = 1.0 / (dy * dy)
     nb = 2 * b + 1
+    # nodes b <= i <= nx - 1 - b (b = r + 2: the 3 upwind taps d and their near fields are
+    # inside the grid and the band): the Couette near-field entries from a table, T[q, k] =
+    # u ws_q K[k - b - d_q + r], as in _newton_bands (1800x180: 10-15 -> 3 ms an assembly)
+    fast = (not pois_only) and b == r + 2 and nx >= 2 * b + 1
+    T = np.zeros((3, nb))
+    cw = np.zeros(3)
+    dq = np.zeros(3, dtype=np.int64)
+    if fast:
+        msi = np.empty(3, dtype=np.int64)
+        wsi = np.empty(3)
+        ic = 2 if u >= 0.0 else nx - 3
+        _couette_weights(ic, nx, u, dx, msi, wsi)
+        for q in range(3):
+            dq[q] = msi[q] - ic
+            cw[q] = u * wsi[q]
+            for k in range(nb):
+                kk = k - b - dq[q] + r
+                if kk >= 0 and kk <= 2 * r:
+                    T[q, k] = cw[q] * K[kk]
+    d0, d1, d2 = dq[0], dq[1], dq[2]
     for j in prange(ny):
         ms = np.empty(3, dtype=np.int64)
         ws = np.empty(3)
@@ -936,6 +956,22 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp,
             yp[j, i] = -Ayf[j, i] * idy2
             ym[j, i] = -Ayf[j - 1, i] * idy2
             if pois_only:
+                diag[j, i] = B0[j, i, b]
+                continue
+            if fast and i >= b and i <= nx - 1 - b:
+                r0 = rho[j, i + d0]
+                r1 = rho[j, i + d1]
+                r2 = rho[j, i + d2]
+                for k in range(nb):
+                    B0[j, i, k] += T[0, k] * r0 + T[1, k] * r1 + T[2, k] * r2
+                B0[j, i, d0 + b] += cw[0] * drho[j, i + d0] * h[j, i + d0]
+                B0[j, i, d1 + b] += cw[1] * drho[j, i + d1] * h[j, i + d1]
+                B0[j, i, d2 + b] += cw[2] * drho[j, i + d2] * h[j, i + d2]
+                if dtinv != 0.0:
+                    B0[j, i, b] += dtinv * drho[j, i] * hs[j, i]
+                    cr = dtinv * rho[j, i]
+                    for s in range(-r, r + 1):
+                        B0[j, i, s + b] += cr * K[s + r]
                 diag[j, i] = B0[j, i, b]
                 continue
             nm = _couette_weights(i, nx, u, dx, ms, ws)

@@ -735,6 +735,21 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
         np.testing.assert_allclose(r_yd, r_band, rtol=1e-12, atol=1e-12 * np.abs(r_band).max())
 
 
+def test_late_forcing_predicts_the_next_step_from_the_last_two_changes():
+    from pistontribo_ros.core.reynolds import _late_forcing
+    tol = 1e-5
+    assert _late_forcing(0.03, 0.09, tol, math.inf) == 0.03
+    # the last change alone: 0.1 tol / 6e-4 is below the base
+    assert _late_forcing(0.03, 0.09, tol, 6e-4) == 0.03
+    assert _late_forcing(0.03, 0.09, tol, 1e-8) == 0.09
+    # quadratic convergence 1.5e-2 -> 6e-4 predicts 6e-4 (6e-4 / 1.5e-2)^2 = 9.6e-7 next
+    assert _late_forcing(0.03, 2.0, tol, 6e-4, 1.5e-2) == pytest.approx(0.1 * tol / 9.6e-7)
+    assert _late_forcing(0.03, 0.09, tol, 6e-4, 1.5e-2) == 0.09
+    # no prediction from a change that did not fall
+    assert _late_forcing(0.03, 0.09, tol, 6e-4, 6e-4) == 0.03
+    assert _late_forcing(0.03, 0.09, tol, 6e-4, 1e-4) == 0.03
+
+
 @pytest.mark.parametrize("u", [-0.9, 0.9])
 @pytest.mark.parametrize("dtinv", [0.0, 0.6])
 def test_assembled_ein_rows_equal_their_definition(u, dtinv):
@@ -1523,9 +1538,9 @@ def test_two_level_gmres_solves_the_same_newton_system_in_fewer_iterations():
 
 def test_gmres_forcing_loosens_once_only_the_pressure_change_is_outstanding(monkeypatch, conformal_skirt):
     """Elastic Newton steps solve GMRES to 3e-2 (_GM_RTOL) until the residual test holds; after
-    that, to 0.1 tol / (last pressure change), at most _GM_LATE_RTOL: the step's error stays
-    below tol / 10 (solves without floating regions).  The solution is the one of the fixed
-    forcing, to the tolerance."""
+    that, to 0.1 tol / (the next step predicted from the last two pressure changes), at most
+    _GM_LATE_RTOL: the step's error stays below tol / 10 (solves without floating regions).
+    The solution is the one of the fixed forcing, to the tolerance."""
     from pistontribo_ros.core import reynolds as R
     h2, dx, dy, u, lub, el, base = conformal_skirt
     calls = []
@@ -1544,8 +1559,10 @@ def test_gmres_forcing_loosens_once_only_the_pressure_change_is_outstanding(monk
     expect = []
     for k in range(res.nit):
         rn, pc = hist[k][0], hist[k][1]
+        prev = hist[k - 1][1] if k > 0 else math.inf
         late = rn <= tol and math.isfinite(pc)
-        expect.append(min(R._GM_LATE_RTOL, max(R._GM_RTOL, 0.1 * tol / pc)) if late else R._GM_RTOL)
+        size = pc * (pc / prev) ** 2 if (math.isfinite(prev) and pc < prev) else pc  # (the predicted next step)
+        expect.append(min(R._GM_LATE_RTOL, max(R._GM_RTOL, 0.1 * tol / size)) if late else R._GM_RTOL)
     assert calls == pytest.approx(expect, rel=1e-12)
     assert any(c > R._GM_RTOL for c in calls)  # (the case has such a step)
     monkeypatch.setattr(R, "_GM_LATE_RTOL", R._GM_RTOL)  # the fixed forcing
@@ -1592,11 +1609,15 @@ def test_coarse_elastic_lu_runs_at_the_process_blas_thread_count(monkeypatch, co
     assert seen and all(t == {2} for t in seen)
 
 
-def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(conformal_skirt):
+def test_coarse_elastic_correction_same_solution_fewer_gmres_iterations(monkeypatch, conformal_skirt):
     # the soft conformal skirt-like film of the adaptive-EIN test, warm-started next step:
     # forced on, off and adaptive, the solution is the same (each converged to tol 1e-5); with
-    # the coarse space the GMRES solves take fewer iterations (measured 11 against 18; the
-    # adaptive switch after the first slow solve, 15)
+    # the coarse space the GMRES solves take fewer iterations (measured 9 against 20; the
+    # adaptive switch in the first solve, 12).  (The case's GMRES solves without the coarse
+    # space take 5 iterations each since the late forcing predicts the next step, so the
+    # adaptive switch is tested after 4 iterations instead of the default 6.)
+    from pistontribo_ros.core import reynolds as R
+    monkeypatch.setattr(R, "_COARSE_AFTER", 4)
     h2, dx, dy, u, lub, el, base = conformal_skirt
     runs = {ce: solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=ce)
             for ce in (False, True, None)}
@@ -1680,15 +1701,17 @@ def test_two_level_preconditioner_product_takes_a_coarser_deflection(monkeypatch
     np.testing.assert_allclose(approx.p_Pa, exact.p_Pa, rtol=0, atol=5e-5 * float(exact.p_Pa.max()))
 
 
-def test_coarse_elastic_cache_carries_the_factor_to_the_next_solve(conformal_skirt):
+def test_coarse_elastic_cache_carries_the_factor_to_the_next_solve(monkeypatch, conformal_skirt):
     # A CoarseElasticCache passed to a series of warm-started solves: the first (adaptive, as
     # the cache starts) hints two-level for the next and leaves its factorised coarse system in
     # the cache; the next takes it instead of building its own - the same solution as with its
     # own (both to tol 1e-5, 40 nm apart in eccentricity) in as many GMRES iterations
-    # (measured 16 with either, in 4 Newton iterations).  Not taken on another influence, at
+    # (measured 14 with either, in 4 Newton iterations).  Not taken on another influence, at
     # another entraining velocity, 1/dt or EIN radius, or once the free set has moved: then the
     # solve builds its own (and converges as well).
+    from pistontribo_ros.core import reynolds as R
     from pistontribo_ros.core.reynolds import CoarseElasticCache, _CoarseFactor
+    monkeypatch.setattr(R, "_COARSE_AFTER", 4)  # (the adaptive first solve switches on: see the test above)
     h2, dx, dy, u, lub, el, base = conformal_skirt
     cache = CoarseElasticCache()
     first = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=cache)

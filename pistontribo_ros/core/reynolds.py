@@ -230,13 +230,25 @@ _GM_MIN_ITER = 2
 _GM_LATE_RTOL = 0.09  # largest GMRES forcing term of the last Newton steps (see solve_reynolds)
 
 
-def _late_forcing(base, cap, tol, pchange):
+def _late_forcing(base, cap, tol, pchange, prev=math.inf):
     """Relative tolerance of a Newton step's linear solve once it only has to keep the step's
-    error (~ its relative residual x its size, the size below the last pressure change) under
-    tol / 10: 0.1 tol / pchange, between ``base`` and ``cap`` (``base`` while pchange is inf)."""
+    error (~ its relative residual x its size) under tol / 10: 0.1 tol / size, between ``base``
+    and ``cap`` (``base`` while pchange is inf).  The size is the last pressure change
+    ``pchange``, or, when the one before (``prev``) was larger, the next step that a quadratic
+    convergence predicts from the two, pchange (pchange / prev)^2 (the warm bench solves'
+    changes 1.5e-2 -> 6e-4 -> 2e-7 -> converged: predicted 9.6e-7 for the third step, whose
+    solve then stops at the cap instead of ``base``: 1800x180, 900x90, 450x45 one GMRES iteration
+    fewer a solve, 10-11 -> 9-10, 13 -> 12, 8 -> 7; /tmp/s25/alt2.py).  A step that falls short
+    of the prediction costs a Newton iteration, not accuracy: the solve stops only on a change
+    below tol."""
     if not math.isfinite(pchange):
         return base
-    return min(cap, max(base, 0.1 * tol / max(pchange, 1e-300)))
+    size = pchange
+    if math.isfinite(prev) and pchange < prev:
+        size = pchange * (pchange / prev) ** 2
+    return min(cap, max(base, 0.1 * tol / max(size, 1e-300)))
+
+
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -2800,6 +2812,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     h_floor = 1e-12
     history = []
     pchange = math.inf
+    pchange_prev = math.inf
     success = False
     interrupted = False
     message = ""
@@ -3076,7 +3089,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # 100-iteration cap instead of 69.
             gm_forcing = gm_rtol
             if not regions and res_norm <= rtol_res:
-                gm_forcing = _late_forcing(gm_rtol, _GM_LATE_RTOL, tol, pchange)
+                gm_forcing = _late_forcing(gm_rtol, _GM_LATE_RTOL, tol, pchange, pchange_prev)
 
             def lin_solve(bvec, xvec, border=None):
                 nonlocal gm_ratio, nit_linear, coarse_stale, coarse_used
@@ -3105,7 +3118,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
             # of a linear problem: the step's error (~ its relative residual x its size, the size
             # ~ the previous pressure change) need only stay below tol / 10.
-            forcing = _late_forcing(mg_rtol, 0.1, tol, pchange) if linear else mg_rtol
+            forcing = _late_forcing(mg_rtol, 0.1, tol, pchange, pchange_prev) if linear else mg_rtol
             lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
         else:
             lin_solve(rhs, e, None if border is None or border.degenerate else border)
@@ -3200,6 +3213,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # GMRES); 0.5: 62, 0.95: 49, 0.99: 47.  A converged state is left alone (dp -> 0).
         keep = 0.0 if line_lcp else 1.0 - _STEP_THETA
         k_take_step(p, dp, om, pcav, amb, interior, fixed, keep, p_new, rows)
+        pchange_prev = pchange
         pchange = float(rows[:, 0].max()) / max(float(rows[:, 1].max()) - pcav, 1.0)
         p = p_new
         offsets = offsets + om * dc

@@ -25,7 +25,8 @@ Usage: python bench/solver.py [--quick] [--repeats N] [--mesh NXxNY ...] [--tol 
 (default 1e-5 for both, the solver's default; the shipped config runs at 1e-3 / 1e-2).
 Columns: wall and CPU ms (median), Newton iterations, linear iterations (multigrid V-cycles
 when rigid, GMRES iterations when elastic), success, load, minimum film, peak pressure,
-traced peak memory of one solve (plus the coarse factor the cache carries into it), naive reference ms, speed ratio, relative load difference.
+traced peak memory of one solve (plus the coarse factor the cache carries into it and the solver's
+workspace kept from solve to solve), naive reference ms, speed ratio, relative load difference.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from pistontribo_ros.core.reynolds import FloatingRegion, solve_reynolds  # noqa
 
 # (getattr: bench/ab.py runs this script against revisions without the cache, or without the hint too)
 _Cache = getattr(_reynolds, "CoarseElasticCache", None)
+_workspace_nbytes = getattr(_reynolds, "_workspace_nbytes", lambda: 0)  # (0 for revisions before it: bench/ab.py)
 
 MESHES = [(225, 23), (450, 45), (900, 90), (1800, 180)]
 LX, RP, C, RX, U = 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
@@ -206,7 +208,9 @@ def bench_case(nx, ny, kind, repeats, lub_iso, lub_ehl, Ep, tol=1e-5, residual_t
     step()
     # (plus what the cache carries from solve to solve: the coarse factor is allocated by an
     # earlier solve, outside the traced one)
-    peak = tracemalloc.get_traced_memory()[1] + (0 if cache is None else cache.nbytes)
+    # (and what the solver's per-thread workspace keeps from solve to solve: the multigrid's
+    # levels and the GMRES stacks, allocated by an earlier solve too)
+    peak = tracemalloc.get_traced_memory()[1] + (0 if cache is None else cache.nbytes) + _workspace_nbytes()
     tracemalloc.stop()
     out = dict(wall=wall, cpu=cpu, nit=res.nit, lin=res.nit_linear, ok=res.success, load=res.load_N, peak=peak,
                hmin=res.min_film_m, pmax=float(res.p_Pa.max()))

@@ -735,6 +735,22 @@ def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b)
         np.testing.assert_allclose(r_yd, r_band, rtol=1e-12, atol=1e-12 * np.abs(r_band).max())
 
 
+def test_gmres_stacks_are_kept_on_the_workspace_and_counted(conformal_skirt):
+    # the GMRES stacks are allocated once per workspace and grid (not per solve) and count in
+    # the bytes the workspace keeps; a second solve takes the same arrays, to the same result
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    first = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+    mg = R._WS.cache[(h2.shape[1], h2.shape[0], 4)]
+    key, V, Z = mg.gm_stacks
+    assert V.shape == (key[0] + 1, h2.size) and Z.shape == (key[0], h2.size)
+    assert R._workspace_nbytes() >= V.nbytes + Z.nbytes + mg.fine.B0.nbytes
+    again = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+    assert mg.gm_stacks[1] is V and mg.gm_stacks[2] is Z
+    assert (again.nit, again.nit_linear) == (first.nit, first.nit_linear)
+    np.testing.assert_array_equal(again.p_Pa, first.p_Pa)
+
+
 def test_late_forcing_predicts_the_next_step_from_the_last_two_changes():
     from pistontribo_ros.core.reynolds import _late_forcing
     tol = 1e-5

@@ -2315,6 +2315,22 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
     return sol if ok else None
 
 
+def _gm_stacks(mg, maxit, n):
+    """The Krylov basis and preconditioned-vector stacks of _fgmres, (maxit + 1, n) and
+    (maxit, n), kept on the multigrid workspace ``mg`` from solve to solve.  Each solve writes a
+    row before it reads it, so nothing carries over.
+
+    Why: above glibc's largest mmap threshold (32 MB) a fresh stack is mapped anew for every
+    GMRES solve and unmapped after it, and every row it touches first costs its page faults
+    (0.3 ms a 1800x180 row, /tmp/s25/pf.py).  Bench-like 1800x180 elastic solves alternated in
+    one process (/tmp/s25/alt2.py, medians of 6, twice): 465.5 / 406.2 ms fresh, 402.8 /
+    370.2 ms kept, the same counts."""
+    st = getattr(mg, "gm_stacks", None)
+    if st is None or st[0] != (maxit, n):
+        st = mg.gm_stacks = ((maxit, n), np.empty((maxit + 1, n)), np.empty((maxit, n)))
+    return st[1], st[2]
+
+
 def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coarse=None, coarse_after=None):
     """Right-preconditioned GMRES for the full-influence Newton system ``apply_J`` (a
     :class:`_NewtonOperator`), bordered by the floating offsets when ``border`` (a
@@ -2332,8 +2348,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
     n = ny * nx
     m = 0 if border is None else border.m
     x[...] = 0.0
-    V = np.empty((maxit + 1, n + m))
-    Z = np.empty((maxit, n + m))
+    V, Z = _gm_stacks(mg, maxit, n + m)
     V[0, :n] = b.ravel()
     if m:
         border.dc[:] = 0.0
@@ -2408,6 +2423,23 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
 
 
 _WS = threading.local()
+
+
+def _workspace_nbytes():
+    """Bytes of the arrays that the calling thread's multigrid workspaces (_workspace) keep
+    from solve to solve: every level's bands, factors and vectors, and the GMRES stacks
+    (allocated; the pages a solve never touches are not resident)."""
+    total = 0
+    for mg in getattr(_WS, "cache", {}).values():
+        for L in mg.levels:
+            for name in _Level.__slots__:
+                a = getattr(L, name, None)
+                if isinstance(a, np.ndarray) and a.base is None:
+                    total += a.nbytes
+        st = getattr(mg, "gm_stacks", None)
+        if st is not None:
+            total += st[1].nbytes + st[2].nbytes
+    return total
 
 
 def _workspace(ny, nx, b):

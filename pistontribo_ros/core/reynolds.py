@@ -932,7 +932,8 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp,
     nb = 2 * b + 1
     # nodes b <= i <= nx - 1 - b (b = r + 2: the 3 upwind taps d and their near fields are
     # inside the grid and the band): the Couette near-field entries from a table, T[q, k] =
-    # u ws_q K[k - b - d_q + r], as in _newton_bands (1800x180: 10-15 -> 3 ms an assembly)
+    # u ws_q K[k - b - d_q + r], as in _newton_bands (1800x180: a bench solve's 7 assemblies,
+    # 3 of them with these entries, 38 -> 21 ms; N=8 /tmp/s25/prof.py)
     fast = (not pois_only) and b == r + 2 and nx >= 2 * b + 1
     T = np.zeros((3, nb))
     cw = np.zeros(3)
@@ -3113,8 +3114,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
 
             # Forcing term once the residual test holds and the pressure change alone is
             # outstanding (eq. 24): the step's error (~ its relative residual x its size, the
-            # size below the last pressure change as Newton converges) need only stay below
-            # tol / 10, as on the rigid path; at most _GM_LATE_RTOL, below _EIN_STALL.  Warm
+            # size predicted from the last two pressure changes, _late_forcing) need only stay
+            # below tol / 10, as on the rigid path; at most _GM_LATE_RTOL, below _EIN_STALL.  Warm
             # bench solves at 1800x180 (5 Newton iterations): the last step's GMRES 8 -> 6
             # iterations, 2.64-2.73 s -> 2.50-2.57 s.  Not with floating regions: the lead-in
             # state of test_floating_outer, which circles a ring-load minimum, then took the
@@ -3149,7 +3150,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # The sweep solved part of this Newton system: the linear tolerance stays relative to
             # the residual of the whole step (before the sweep) on the same rows.  Forcing term
             # of a linear problem: the step's error (~ its relative residual x its size, the size
-            # ~ the previous pressure change) need only stay below tol / 10.
+            # predicted from the last two pressure changes, _late_forcing) need only stay below
+            # tol / 10.
             forcing = _late_forcing(mg_rtol, 0.1, tol, pchange, pchange_prev) if linear else mg_rtol
             lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
         else:

@@ -937,8 +937,8 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
 def test_compact_single_precision_line_factors_take_the_lines_without_a_row_swap(b, serial):
     # the fine level's lines that swap no row keep single-precision factors scaled by the
     # pivots (_factor_lines_yd); the others keep the general double-precision ones.  The sweep
-    # with them is the double-precision sweep up to single precision's rounding on the compact
-    # lines, and the same numbers on the others
+    # with them is the double-precision sweep up to single precision's rounding, and the lines
+    # with general factors solve their equations to rounding
     from pistontribo_ros.core import reynolds as R
     sfx = "_s" if serial else ""
     rng = np.random.default_rng(20 + b)
@@ -967,7 +967,7 @@ def test_compact_single_precision_line_factors_take_the_lines_without_a_row_swap
     np.testing.assert_array_equal(W[~plain], Wr[~plain])
     np.testing.assert_array_equal(piv[~plain], pivr[~plain])
     np.testing.assert_array_equal(ubw, ubwr)
-    # each compact line, solved alone, against a dense solve
+    # each compact line's factors multiply back to its matrix, to single precision
     for j in np.flatnonzero(plain):
         A = np.zeros((nx, nx))
         for i in range(nx):

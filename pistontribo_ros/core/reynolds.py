@@ -658,8 +658,8 @@ _PLAIN_B = 4  # widest band of the compact line factors (the elastic Newton syst
 
 @njit(cache=True, parallel=True)
 def _factor_lines_yd(B0, b, W, Lm, piv, ubw, D, U32, L32, plain):
-    """_factor_lines of the fine level, with compact single-precision factors of the lines
-    that swap no row (plain[j]) when 1 < b <= _PLAIN_B: D[j, i] = 1 / U_ii (double),
+    """_factor_lines of the fine level for 1 < b <= _PLAIN_B, with compact single-precision
+    factors of the lines that swap no row (plain[j]): D[j, i] = 1 / U_ii (double),
     U32[j, i, k - 1] = U_i,i+k / U_ii and L32[j, i, k - 1] = L_i,i-k for k = 1..b (single,
     zero for k > b; row-oriented L, for the forward pass fused with the sweep's gather).  Those
     lines' general factors (W, Lm, piv) are not written; lines that swap, or whose scaled
@@ -678,14 +678,13 @@ def _factor_lines_yd(B0, b, W, Lm, piv, ubw, D, U32, L32, plain):
     diagonally dominant)."""
     ny, nx, nb = B0.shape
     nw = 3 * b + 1
-    compact = b > 1 and b <= _PLAIN_B
     for j in prange(ny):
         Ws = np.empty((nx, nw))
         B0j = B0[j]
         for i in range(nx):
             for k in range(nb):
                 Ws[i, k] = B0j[i, k]
-        if compact and _band_lu_plain(Ws, nx, b, D[j], U32[j], L32[j]):
+        if _band_lu_plain(Ws, nx, b, D[j], U32[j], L32[j]):
             plain[j] = True
             ubw[j] = b
             continue
@@ -980,25 +979,19 @@ def _assemble(Axf, Ayf, rho, drho, h, hs, K, r, u, dx, dy, dtinv, b, B0, ym, yp,
                 B0[j, i, d0 + b] += cw[0] * drho[j, i + d0] * h[j, i + d0]
                 B0[j, i, d1 + b] += cw[1] * drho[j, i + d1] * h[j, i + d1]
                 B0[j, i, d2 + b] += cw[2] * drho[j, i + d2] * h[j, i + d2]
-                if dtinv != 0.0:
-                    B0[j, i, b] += dtinv * drho[j, i] * hs[j, i]
-                    cr = dtinv * rho[j, i]
+            else:
+                nm = _couette_weights(i, nx, u, dx, ms, ws)
+                for q in range(nm):
+                    m = ms[q]
+                    coef = u * ws[q]
+                    off = m - i
+                    if off >= -b and off <= b:
+                        B0[j, i, off + b] += coef * drho[j, m] * h[j, m]
                     for s in range(-r, r + 1):
-                        B0[j, i, s + b] += cr * K[s + r]
-                diag[j, i] = B0[j, i, b]
-                continue
-            nm = _couette_weights(i, nx, u, dx, ms, ws)
-            for q in range(nm):
-                m = ms[q]
-                coef = u * ws[q]
-                off = m - i
-                if off >= -b and off <= b:
-                    B0[j, i, off + b] += coef * drho[j, m] * h[j, m]
-                for s in range(-r, r + 1):
-                    n = m + s
-                    off = n - i
-                    if n >= 0 and n < nx and off >= -b and off <= b:
-                        B0[j, i, off + b] += coef * rho[j, m] * K[s + r]
+                        n = m + s
+                        off = n - i
+                        if n >= 0 and n < nx and off >= -b and off <= b:
+                            B0[j, i, off + b] += coef * rho[j, m] * K[s + r]
             if dtinv != 0.0:
                 B0[j, i, b] += dtinv * drho[j, i] * hs[j, i]
                 for s in range(-r, r + 1):
@@ -1593,10 +1586,10 @@ class _Multigrid:
         Galerkin products and coarse factors were a tenth of a warm 1800x180 solve."""
         b = self.b
         L0 = self.levels[0]
-        if b > 1:
+        if 1 < b <= _PLAIN_B:
             (_factor_lines_yd if L0.par else _factor_lines_yd_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw, L0.D,
                                                                  L0.U32, L0.L32, L0.plain)
-        else:
+        else:  # (plain stays False: every line takes the general factors)
             (_factor_lines if L0.par else _factor_lines_s)(L0.B0, b, L0.W, L0.Lm, L0.piv, L0.ubw)
         if coarse:
             self.coarse_stale = True

@@ -53,8 +53,14 @@ def _clip0(a):
 
 @njit(cache=True, parallel=True)
 def _roelands(p, eta0, c, z, p0_inv, out):
+    # (p <= 0, the cavitated nodes: eta0 without the power and exponential, 3.6 -> 2.9 ms at
+    # 1800x180 with a fifth of the nodes cavitated, /tmp/s26/roe.py)
     for k in prange(p.size):
-        out[k] = eta0 * math.exp(c * (-1.0 + (1.0 + p0_inv * _clip0(p[k])) ** z))
+        q = p[k]
+        if q > 0.0:
+            out[k] = eta0 * math.exp(c * (-1.0 + (1.0 + p0_inv * q) ** z))
+        else:
+            out[k] = eta0 if q == q else q  # (NaN kept)
 
 
 @njit(cache=True, parallel=True)

@@ -751,6 +751,27 @@ def test_gmres_stacks_are_kept_on_the_workspace_and_counted(conformal_skirt):
     np.testing.assert_array_equal(again.p_Pa, first.p_Pa)
 
 
+def test_small_newton_steps_add_the_single_precision_deflection_of_the_change(monkeypatch, conformal_skirt):
+    # a Newton step that changes the pressure by at most _DEFL_INCR (relative) takes the
+    # deflection of the change in single precision, added to the iterate's: the final film's
+    # deflection is the double-precision one of the final pressure to float32's round-off of
+    # the changes (measured 1e-9 of max w here and on the bench's 1800x180 solves), and the
+    # solve is the one with a fresh deflection at every iterate
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    inc = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa)
+    monkeypatch.setattr(R, "_DEFL_INCR", 0.0)
+    fresh = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa)
+    assert inc.success and fresh.success
+    assert inc.nit == fresh.nit >= 2
+    w = el.deflection(inc.p_Pa)
+    err = float(np.abs(inc.deflection_m - w).max())
+    assert 0.0 < err <= 1e-7 * float(np.abs(w).max())  # (> 0: the sum of changes was taken)
+    np.testing.assert_allclose(fresh.deflection_m, el.deflection(fresh.p_Pa), rtol=0,
+                               atol=1e-13 * float(np.abs(w).max()))
+    np.testing.assert_allclose(inc.p_Pa, fresh.p_Pa, rtol=0, atol=1e-6 * float(fresh.p_Pa.max()))
+
+
 def test_late_forcing_predicts_the_next_step_from_the_last_two_changes():
     from pistontribo_ros.core.reynolds import _late_forcing
     tol = 1e-5

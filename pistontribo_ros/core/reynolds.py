@@ -249,6 +249,20 @@ def _late_forcing(base, cap, tol, pchange, prev=math.inf):
     return min(cap, max(base, 0.1 * tol / max(size, 1e-300)))
 
 
+# Newton steps that change the pressure by at most this (relative, the pchange of eq. 24) take
+# the deflection of the change in single precision, added to the last iterate's deflection,
+# instead of the whole pressure's in double precision (ElasticInfluence._deflect_t: 6.5-9 ms
+# against 13-16 ms at 1800x180), while the increments' round-off, bounded by _DEFL_SINGLE_ERR
+# of each increment's largest deflection (measured 4e-7), adds up to at most a tenth of tol
+# times the least film: a film error that small moves the pressure by well under tol (a cold
+# solve to tol 1e-9 whose increments summed to 1e-7 of the film moved the pressure by 1.4e-7,
+# test_banded_jacobian_free_set_predicted_by_the_poiseuille_line_sweep).  Otherwise, and after
+# larger steps (a cold start's), a whole fresh deflection.  Final deflection of the bench's warm
+# solves: 1e-9 of max |w| off the double-precision one (test_reynolds).  Bench-like 1800x180
+# solves alternated in one process (/tmp/s25/alt2.py, medians of 6): 599.3 -> 582.9 ms, the
+# same counts.
+_DEFL_INCR = 0.05
+_DEFL_SINGLE_ERR = 1e-6
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -2803,6 +2817,9 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if band_sweep else None
     L0 = mg.fine
     w_t = np.zeros((ny, nx))
+    p_w = None  # the pressure whose deflection w_t holds
+    w_err = w_max = 0.0  # bound of w_t's round-off from single-precision increments; max |w_t| when fresh
+    dp_w, w_inc = (None, None) if rigid else (np.empty((ny, nx)), np.empty((ny, nx)))
     Axf = np.zeros((ny, nx - 1))
     Ayf = np.zeros((ny - 1, nx))
     F = np.zeros((ny, nx))
@@ -2872,7 +2889,18 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # ----- state at the current iterate (a linear problem's film, density, viscosity and
         # face conductances do not depend on p: kept from the first iteration)
         if not rigid:
-            elastic._deflect_t(p, w_t)
+            if (it > 0 and pchange <= _DEFL_INCR and hmin_raw > 0.0
+                    and w_err + _DEFL_SINGLE_ERR * pchange * w_max <= 0.1 * tol * hmin_raw):
+                # the deflection of the last step's change in single precision, added, while the
+                # increments' round-off stays under a tenth of tol times the least film (_DEFL_INCR)
+                np.subtract(p, p_w, out=dp_w)
+                elastic._deflect_t(dp_w, w_inc, single=True)
+                w_t += w_inc
+                w_err += _DEFL_SINGLE_ERR * float(np.abs(w_inc).max())
+            else:
+                elastic._deflect_t(p, w_t)
+                w_err, w_max = 0.0, float(np.abs(w_t).max())
+            p_w = p
         if not (linear and it > 0):
             h = hr + w_t
             for k in range(len(regions)):

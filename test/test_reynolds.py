@@ -1476,30 +1476,39 @@ def _error_test_case(seed=8):
 
 
 def test_two_level_gmres_error_test_takes_the_true_residual_of_the_step(monkeypatch):
-    # _fgmres_error_ok rebuilds the residual b - J x_k from the Arnoldi basis and the Givens
-    # rotations; its coarse correction against the step decides whether GMRES goes on
+    # _fgmres_error_ok takes the coarse solution of the residual b - J x_k as the combination,
+    # by the Givens rotations, of the coarse solutions of its Arnoldi vectors (those of the
+    # preconditioner's own steps, and of the newest vector, which the next iteration's
+    # preconditioner takes over); its prolongation against the step decides whether GMRES goes on
     R, mg, op, cf, rhs = _error_test_case()
-    seen = []
-    norm = cf.coarse_error_norm
+    seen, solves = [], []
+    norm, solve = cf.coarse_error_norm, cf.coarse_solve
 
-    def spy(r):
-        seen.append(r.copy())
-        return norm(r)
+    def spy(y):
+        seen.append(np.array(y, dtype=float))
+        return norm(y)
+
+    def count(v):
+        solves.append(1)
+        return solve(v)
 
     monkeypatch.setattr(cf, "coarse_error_norm", spy)
+    monkeypatch.setattr(cf, "coarse_solve", count)
     x = np.empty_like(rhs)
     k, ratio = R._fgmres(mg, rhs, x, op, 3e-2, 20, None, cf)
     assert seen and ratio <= 3e-2
     Jx = np.empty_like(rhs)
     op(x, Jx)
     true = rhs - Jx  # (the returned x is the one of the last test)
-    np.testing.assert_allclose(seen[-1], true, rtol=0, atol=1e-9 * np.abs(rhs).max())
-    # and the estimate is the coarse correction of that residual, against the step
+    yt = R.lu_solve(cf.lu, cf.restrict(true).ravel().astype(cf.lu[0].dtype)).astype(float)
+    # (the coarse solutions are single precision: measured 3e-7 of the largest entry)
+    np.testing.assert_allclose(seen[-1], yt, rtol=0, atol=1e-4 * np.abs(yt).max())
+    # and the estimate is the prolongation of that coarse solution, against the step
     e = np.empty_like(rhs)
-    y = R.lu_solve(cf.lu, cf.restrict(true).ravel().astype(cf.lu[0].dtype))
-    cf.prolong(y, e)
-    assert norm(true) == pytest.approx(np.linalg.norm(e), rel=1e-5)
+    cf.prolong(yt, e)
+    assert norm(yt) == pytest.approx(np.linalg.norm(e), rel=1e-12)
     assert np.linalg.norm(e) <= 3e-2 * np.linalg.norm(x)
+    assert len(solves) == k + len(seen)  # (one per iteration and one per error test)
 
 
 def test_two_level_gmres_goes_on_while_the_coarse_error_is_large(monkeypatch):
@@ -1510,16 +1519,25 @@ def test_two_level_gmres_goes_on_while_the_coarse_error_is_large(monkeypatch):
     R._fgmres(mg, rhs, xt, op, 1e-12, 80, None, cf)
     err = {}
     norm = cf.coarse_error_norm
+    solve = cf.coarse_solve
     for name, scale in (("none", 0.0), ("strict", 1e3)):  # (0: the test always holds)
-        monkeypatch.setattr(cf, "coarse_error_norm", lambda r: scale * norm(r))
+        monkeypatch.setattr(cf, "coarse_error_norm", lambda y: scale * norm(y))
+        solves = []
+        monkeypatch.setattr(cf, "coarse_solve", lambda v: (solves.append(1), solve(v))[1])
         x = np.empty_like(rhs)
         k, ratio = R._fgmres(mg, rhs, x, op, 3e-2, 20, None, cf)
-        err[name] = (k, ratio, np.linalg.norm(x - xt) / np.linalg.norm(xt))
+        err[name] = (k, ratio, np.linalg.norm(x - xt) / np.linalg.norm(xt), len(solves))
     assert err["strict"][0] > err["none"][0]
+    # one coarse solve per iteration (the preconditioner's) and per error test (that of the
+    # newest Arnoldi vector), but for the failed tests', which the next iteration took over:
+    # k + 1, or k at the iteration cap (no test there)
+    assert err["none"][3] == err["none"][0] + 1
+    assert err["strict"][3] == err["strict"][0] + (err["strict"][0] < 20)
     # it stopped where the (scaled) test held, on the true residual of its step
     Jx = np.empty_like(rhs)
     op(x, Jx)
-    assert err["strict"][0] == 20 or 1e3 * norm(rhs - Jx) <= 3e-2 * np.linalg.norm(x) * (1 + 1e-6)
+    y = R.lu_solve(cf.lu, cf.restrict(rhs - Jx).ravel().astype(cf.lu[0].dtype))
+    assert err["strict"][0] == 20 or 1e3 * norm(y) <= 3e-2 * np.linalg.norm(x) * (1 + 1e-4)
     assert err["strict"][2] < 0.1 * err["none"][2]
 
 
@@ -1698,13 +1716,16 @@ def test_two_level_preconditioner_smooths_the_fine_level_without_a_v_cycle(monke
     assert sweeps.success and sweeps.coarse_elastic_used and sweeps.nit_linear > 0
     assert not cycles
 
-    def with_vcycle(self, v, z):  # z = P Jc^-1 R v + V(v - J P Jc^-1 R v)
-        self.prolong(lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False), z)
+    def with_vcycle(self, v, z, y=None):  # z = P Jc^-1 R v + V(v - J P Jc^-1 R v)
+        if y is None:
+            y = lu_solve(self.lu, self.restrict(v).ravel(), check_finite=False)
+        self.prolong(y, z)
         self.op(z, self.t)
         np.subtract(v, self.t, out=self.t)
         self.e[...] = 0.0
         self.mg.vcycle(0, self.t, self.e)
         z += self.e
+        return y
 
     monkeypatch.setattr(R._CoarseElastic, "precondition", with_vcycle)
     vc = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)

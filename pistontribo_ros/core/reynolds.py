@@ -2278,27 +2278,36 @@ class _CoarseElastic:
         k = _prolong_hats if out.size >= _PAR_MIN_NODES else _prolong_hats_s
         k(Y.reshape(self.nyc, self.nxc), hy.k, hy.t, hx.nodes, self.free, out)
 
-    def coarse_correct(self, v, out):
-        """out = P Jc^-1 R v (the coarse solve in the LU's precision)."""
+    def coarse_solve(self, v):
+        """Jc^-1 R v, in the LU's precision."""
         lu = self.lu
-        y = lu_solve(lu, self.restrict(v).ravel().astype(lu[0].dtype), check_finite=False)
-        self.prolong(y, out)
+        return lu_solve(lu, self.restrict(v).ravel().astype(lu[0].dtype), check_finite=False)
 
-    def coarse_error_norm(self, r):
-        """|P Jc^-1 R r|: the coarse correction of a residual r (the error test of _fgmres)."""
-        self.coarse_correct(r, self.e)
+    def coarse_correct(self, v, out, y=None):
+        """out = P Jc^-1 R v (``y``: Jc^-1 R v if already solved); returns Jc^-1 R v."""
+        if y is None:
+            y = self.coarse_solve(v)
+        self.prolong(y, out)
+        return y
+
+    def coarse_error_norm(self, y):
+        """|P y| for a coarse solution y = Jc^-1 R r: the coarse correction of a residual r
+        (the error test of _fgmres)."""
+        self.prolong(y, self.e)
         return float(np.linalg.norm(self.e))
 
-    def precondition(self, v, z):
-        """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN)."""
-        self.coarse_correct(v, z)
+    def precondition(self, v, z, y=None):
+        """z = P Jc^-1 R v + S(v - J P Jc^-1 R v) (S: a symmetric zebra sweep pair of J_EIN;
+        ``y``: Jc^-1 R v if already solved); returns Jc^-1 R v."""
+        y = self.coarse_correct(v, z, y)
         self.op(z, self.t, self.coarse_x)
         np.subtract(v, self.t, out=self.t)
         self.mg.smooth_fine(self.t, self.e, symmetric=True)
         z += self.e
+        return y
 
 
-def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
+def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol, ys):
     """The error test of a two-level GMRES solve (_fgmres) once its residual test holds after
     iteration k: the smooth part of the step's error, estimated as the coarse correction of the
     residual, |P Jc^-1 R r_k|, is at most ``rtol`` of the step |x_k|.
@@ -2310,10 +2319,14 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
     nodes spread by a linspace) or 9 % off (uniform ones); with this test it takes 1-2 more, and
     the solve one Newton iteration less (4 / 11-13 -> 3 / 10-11 Newton / GMRES iterations, 520.7
     -> 456.7 ms, medians of 12 alternated in one process, /tmp/s24/alt.py).  The residual
-    r_k = g_k+1 V_k+2 Q^T e_k+1 comes from the Arnoldi basis (Q: the Givens rotations), so the
-    test costs two short stack products, a restriction, a coarse solve and a prolongation (about
-    5 ms a call at 1800x180, cProfile of 6 bench-like solves, /tmp/s24/prof.py), not a
-    Newton-operator product.
+    r_k = g_k+1 V_k+2 Q^T e_k+1 is a combination q of the Arnoldi basis (Q: the Givens
+    rotations), so its coarse solution Jc^-1 R r_k is the combination q of the basis vectors'
+    coarse solutions ``ys`` (ys[i] = Jc^-1 R V_i, which the preconditioner computed for its own
+    steps; this test adds V_k+1's, which the next iteration's preconditioner takes over if the
+    test fails): a coarse solve and a prolongation, neither a Newton-operator product nor a pass
+    over the basis.  (Forming r_k and solving it instead cost the bench-like 1800x180 solves 2-3
+    more coarse LU solves, 14-16 against 12-13, and a stack product per test, /tmp/s26/cnt.py.)
+    If the coarse space came on within this solve (no ys of the first vectors), r_k is formed.
     Returns the step x_k (the stack's combination, which _fgmres returns when the test holds)
     if the test holds, else None."""
     n = coarse.free.size
@@ -2323,10 +2336,14 @@ def _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol):
         a, c = q[i], q[i + 1]
         q[i] = cs[i] * a - sn[i] * c
         q[i + 1] = sn[i] * a + cs[i] * c
-    r = (q @ V[: k + 2])[:n]
+    if all(yi is not None for yi in ys[: k + 1]):
+        ys[k + 1] = coarse.coarse_solve(V[k + 1, :n].reshape(coarse.free.shape))
+        yr = q @ np.array(ys[: k + 2], dtype=float)
+    else:  # (a coarse space switched on within this solve: no coarse solutions of the first vectors)
+        yr = coarse.coarse_solve((q @ V[: k + 2])[:n].reshape(coarse.free.shape))
     y = np.linalg.solve(np.triu(H[: k + 1, : k + 1]), g[: k + 1])
     sol = y @ Z[: k + 1]
-    ok = coarse.coarse_error_norm(r.reshape(coarse.free.shape)) <= rtol * float(np.linalg.norm(sol[:n]))
+    ok = coarse.coarse_error_norm(yr) <= rtol * float(np.linalg.norm(sol[:n]))
     return sol if ok else None
 
 
@@ -2379,6 +2396,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
     sn = np.zeros(maxit)
     k_used = 0
     sol = None  # (the step, when the error test built it)
+    ys = [None] * (maxit + 1)  # Jc^-1 R V_k of the two-level preconditioner's steps
     for k in range(maxit):
         zk = Z[k, :n].reshape(ny, nx)
         if coarse is None and make_coarse is not None and k == coarse_after:
@@ -2387,7 +2405,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
             zk[...] = 0.0  # the V-cycle starts from e = 0 (only the rows used are touched)
             mg.vcycle(0, V[k, :n].reshape(ny, nx), zk)
         else:
-            coarse.precondition(V[k, :n].reshape(ny, nx), zk)
+            ys[k] = coarse.precondition(V[k, :n].reshape(ny, nx), zk, ys[k])
         if m:
             border.precondition(V[k], Z[k], n)
         apply_J(zk, V[k + 1, :n].reshape(ny, nx))
@@ -2423,7 +2441,7 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
         if abs(g[k + 1]) <= rtol * bn and k + 1 >= _GM_MIN_ITER:
             if coarse is None or m or k + 1 == maxit:
                 break
-            sol = _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol)
+            sol = _fgmres_error_ok(coarse, V, Z, H, g, cs, sn, k, rtol, ys)
             if sol is not None:
                 break
     if k_used == 0:

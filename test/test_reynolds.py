@@ -772,6 +772,34 @@ def test_small_newton_steps_add_the_single_precision_deflection_of_the_change(mo
     np.testing.assert_allclose(inc.p_Pa, fresh.p_Pa, rtol=0, atol=1e-6 * float(fresh.p_Pa.max()))
 
 
+def test_late_newton_steps_on_a_settled_active_set_take_the_last_operator(monkeypatch, conformal_skirt):
+    # once only the pressure change is outstanding (residual test met) after a small step, on an
+    # unchanged active set, the Newton step takes the operator and line factors of the iteration
+    # before (a chord step): fewer operators built, the same iterations and pressures to 1e-8
+    from pistontribo_ros.core import reynolds as R
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    built = []
+
+    class Counted(R._NewtonOperator):
+        def __init__(self, *a, **k):
+            built.append(1)
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(R, "_NewtonOperator", Counted)
+    out = {}
+    for chord in (0.0, R._CHORD_PCHANGE):
+        monkeypatch.setattr(R, "_CHORD_PCHANGE", chord)
+        built.clear()
+        res = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa, coarse_elastic=True)
+        assert res.success, res.message
+        out[chord] = (res, len(built))
+    (plain, n_plain), (chord, n_chord) = out.values()
+    assert n_plain == plain.nit and n_chord < n_plain  # (measured 3 and 2 here)
+    assert chord.nit == plain.nit and chord.nit_linear == plain.nit_linear
+    np.testing.assert_allclose(chord.p_Pa, plain.p_Pa, rtol=0, atol=1e-8 * float(plain.p_Pa.max()))
+    assert chord.load_N == pytest.approx(plain.load_N, rel=1e-9)
+
+
 def test_late_forcing_predicts_the_next_step_from_the_last_two_changes():
     from pistontribo_ros.core.reynolds import _late_forcing
     tol = 1e-5

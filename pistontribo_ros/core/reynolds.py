@@ -263,6 +263,16 @@ def _late_forcing(base, cap, tol, pchange, prev=math.inf):
 # same counts.
 _DEFL_INCR = 0.05
 _DEFL_SINGLE_ERR = 1e-6
+# Elastic Newton steps once the residual test holds (eq. 24's pressure change alone is
+# outstanding), after a step of at most this (relative), on an unchanged active set: chord steps
+# with the last iteration's Newton operator (bands, conductances) and line factors, rebuilt
+# otherwise.  The step is then a few 1e-6 of the pressure (the bench's warm solves: 1.5e-2 ->
+# 6e-4 -> this one, which only has to show the change below tol), and the operator one step of
+# 6e-4 old: the step's error from it is of the order of 6e-4 of the step, not of tol.  The
+# bench-like 1800x180 solves whose active set settled take it (2 of 4 here, the others move 2
+# nodes), with the same counts and pressures within 1e-10; it saves a masked copy, a line
+# factorisation, the conductances and the Newton bands (3 + 8 + 4 + 8 ms).
+_CHORD_PCHANGE = 1e-2
 _EIN_STALL = 0.1  # GMRES ending above this relative residual counts as stagnation
 _FRONT_EXTEND_ITERS = 5  # Newton iterations that may use the cavitation-front predictor
 _BAND_SWEEP = True  # banded line Jacobians: a projected sweep of the Poiseuille lines predicts the free set
@@ -3116,7 +3126,13 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # change 1.8-2.6 % of the nodes: 12 instead of 7.)  Elastic solves rebuild them: their
         # operator changes with the pressure too, and kept coarse levels cost the ring-pack
         # solve of the paper mesh's first lead-in state 3 more GMRES iterations and 4 s more.
-        if not (linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)):
+        # Elastic, once only the pressure change is outstanding (eq. 24: residual test met; no
+        # floating region) after a step of at most _CHORD_PCHANGE, on the same active set and
+        # EIN near field: a chord step with the last iteration's Newton operator and factors.
+        chord = (_CHORD_PCHANGE > 0.0 and not rigid and op is not None and not regions
+                 and res_norm <= rtol_res and pchange <= _CHORD_PCHANGE and not coarse_stale
+                 and fixed_prev is not None and np.array_equal(fixed, fixed_prev) and np.array_equal(K, op.K))
+        if not chord and not (linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)):
             k_masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
             keep = (rigid and fixed_setup is not None
                     and np.count_nonzero(fixed != fixed_setup) <= _MG_KEEP * fixed.size)
@@ -3131,9 +3147,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         else:
             # node conductances at this iterate (eta = inf where the viscosity overflowed: a
             # closed node, A = 0), for the conductance term of the GMRES operator
-            k_cond(rho, h, eta, drho, A_n, A3h_n, cA_n)
-            op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, None), par,
-                                 terms=(A3h_n, cA_n), reuse=op)
+            if not chord:
+                k_cond(rho, h, eta, drho, A_n, A3h_n, cA_n)
+                op = _NewtonOperator(mg, elastic, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A_n, None), par,
+                                     terms=(A3h_n, cA_n), reuse=op)
             if not coarse_on or ein_far != 0.0:
                 # (with the far field lumped on the EIN diagonal the V-cycle's corrections are
                 # too small next to the coarse one: GMRES stagnated at 0.97 in 20 iterations on

@@ -925,6 +925,59 @@ def test_row_max_abs_kernel_equals_numpy_and_keeps_nan():
         assert np.isnan(rows[3]) and np.array_equal(np.delete(rows, 3), np.delete(np.abs(a).max(axis=1), 3))
 
 
+@pytest.mark.parametrize("serial", [False, True])
+@pytest.mark.parametrize("nreg", [0, 2])
+def test_film_state_kernels_equal_their_numpy_chain(serial, nreg):
+    # _film, _lumped_diag and _pressurised_extent are solve_reynolds' numpy chains in one pass,
+    # bit for bit: the film with the regions' offsets, the edge rows then columns no thinner
+    # than their neighbours, the floor and the least interior film (NaN kept); the lumped
+    # diagonal; the pressurised extents
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(5 + nreg)
+    ny, nx = 9, 14
+    hr = rng.uniform(-1e-7, 2e-6, (ny, nx))
+    w = rng.uniform(-1e-7, 1e-6, (ny, nx))
+    offsets = rng.uniform(-5e-7, 5e-7, nreg)
+    masks = [(rng.random((ny, nx)) < 0.4).astype(float) for _ in range(nreg)]
+    stack = np.array(masks) if masks else np.zeros((0, ny, nx))
+    floor = 1e-7
+
+    def chain(hr, w):
+        h = hr + w
+        for k in range(nreg):
+            h = h + offsets[k] * masks[k]
+        h[0, :] = np.maximum(h[0, :], h[1, :])
+        h[-1, :] = np.maximum(h[-1, :], h[-2, :])
+        h[:, 0] = np.maximum(h[:, 0], h[:, 1])
+        h[:, -1] = np.maximum(h[:, -1], h[:, -2])
+        return h, float(h[1:-1, 1:-1].min()), np.maximum(h, floor)
+
+    film = R._film_s if serial else R._film
+    for bad in (None, (4, 6), (0, 3)):
+        wb = w.copy()
+        if bad:
+            wb[bad] = np.nan
+        h_raw, h, rows = np.empty((ny, nx)), np.empty((ny, nx)), np.empty(ny)
+        film(hr, wb, offsets, stack, floor, h_raw, h, rows)
+        ref_raw, ref_min, ref_h = chain(hr, wb)
+        np.testing.assert_array_equal(h_raw, ref_raw)
+        np.testing.assert_array_equal(h, ref_h)
+        if bad == (4, 6):
+            assert np.isnan(rows.min()) and np.isnan(ref_min)
+        else:
+            assert rows.min() == ref_min
+    diag = rng.uniform(1.0, 2.0, (ny, nx))
+    rho = rng.uniform(800.0, 900.0, (ny, nx))
+    interior = rng.random((ny, nx)) < 0.7
+    cvec = rng.standard_normal(nx)
+    out = np.empty((ny, nx))
+    (R._lumped_diag_s if serial else R._lumped_diag)(diag, cvec, rho, interior, out)
+    np.testing.assert_array_equal(out, diag + cvec * rho * interior)
+    p = rng.uniform(-1.0, 1.0, (ny, nx))
+    pz = p > 0.2
+    assert R._pressurised_extent(p, 0.2) == (int(pz.sum(axis=1).max()), int(pz.sum(axis=0).max()))
+
+
 def test_fused_newton_kernels_equal_their_numpy_formulas():
     # b = 1 assembles the Poiseuille operator alone (pois_only: _assemble's Couette and
     # squeeze entries vanish without compressibility and deflection); the residual measure, the active set

@@ -884,6 +884,75 @@ def _faces(rho, h, eta, Axf, Ayf):
                 Ayf[j, i] = 2.0 * a1 * a2 / (a1 + a2) if a1 + a2 > 0.0 else 0.0
 
 
+@njit(cache=True, inline="always")
+def _np_max(a, b):
+    """np.maximum of two floats (NaN if either is NaN)."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@njit(cache=True, parallel=True)
+def _film(hr, w, offsets, masks, h_floor, h_raw, h, rows):
+    """The film of an iterate in one pass, as numpy's chain of solve_reynolds had it:
+    h_raw = hr + w (+ offsets[k] masks[k], k in order), its edge nodes no thinner than their
+    interior neighbours (the rows 0 and ny - 1 first, then the columns 0 and nx - 1, from the
+    updated rows), h = np.maximum(h_raw, h_floor), and rows[j] = the least h_raw of line j's
+    interior nodes (NaN kept; +inf on the edge lines)."""
+    ny, nx = hr.shape
+    nreg = offsets.shape[0]
+    for j in prange(ny):
+        m = np.inf
+        for i in range(nx):
+            v = hr[j, i] + w[j, i]
+            for k in range(nreg):
+                v = v + offsets[k] * masks[k, j, i]
+            h_raw[j, i] = v
+            h[j, i] = v if not (v < h_floor) else h_floor
+            if 0 < i < nx - 1 and (v < m or v != v):
+                m = v
+        rows[j] = m if 0 < j < ny - 1 else np.inf
+    for a, c in ((0, 1), (ny - 1, ny - 2)):
+        for i in range(nx):
+            v = _np_max(h_raw[a, i], h_raw[c, i])
+            h_raw[a, i] = v
+            h[a, i] = v if not (v < h_floor) else h_floor
+    for a, c in ((0, 1), (nx - 1, nx - 2)):
+        for j in range(ny):
+            v = _np_max(h_raw[j, a], h_raw[j, c])
+            h_raw[j, a] = v
+            h[j, a] = v if not (v < h_floor) else h_floor
+
+
+@njit(cache=True, parallel=True)
+def _lumped_diag(diag, cvec, rho, interior, out):
+    """out = diag + cvec[i] rho interior: the EIN diagonal with the far field lumped (solve_reynolds'
+    diag_s), in numpy's order of operations."""
+    ny, nx = diag.shape
+    for j in prange(ny):
+        for i in range(nx):
+            out[j, i] = diag[j, i] + (cvec[i] * rho[j, i]) * (1.0 if interior[j, i] else 0.0)
+
+
+@njit(cache=True)
+def _pressurised_extent(p, pcav):
+    """(the most nodes above pcav on one x-line, on one y-column)."""
+    ny, nx = p.shape
+    col = np.zeros(nx, dtype=np.int64)
+    ex = 0
+    for j in range(ny):
+        n = 0
+        for i in range(nx):
+            if p[j, i] > pcav:
+                n += 1
+                col[i] += 1
+        ex = max(ex, n)
+    ey = 0
+    for i in range(nx):
+        ey = max(ey, col[i])
+    return ex, ey
+
+
 @njit(cache=True)
 def _couette_weights(i, nx, u, dx, ms, ws):
     """Indices/weights of the upwind d/dx at node i; returns their count."""
@@ -1517,6 +1586,8 @@ _prolong_add_s = _serial_twin(_prolong_add)
 _galerkin_s = _serial_twin(_galerkin)
 _factor_lines_s = _serial_twin(_factor_lines)
 _faces_s = _serial_twin(_faces)
+_film_s = _serial_twin(_film)
+_lumped_diag_s = _serial_twin(_lumped_diag)
 _residual_s = _serial_twin(_residual)
 _assemble_s = _serial_twin(_assemble)
 _masked_copy_s = _serial_twin(_masked_copy)
@@ -2791,6 +2862,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         _finite_scalar(f"floating[{k}].offset_init_m", reg.offset_init_m)
         masks.append(np.ascontiguousarray(m.T).astype(float))
     boxes = [_region_box(m) for m in masks]
+    mask_stack = np.array(masks) if masks else np.zeros((0, ny, nx))  # (_film)
+    film_rows = np.empty(ny)
     if p_init_Pa is not None:
         p0 = _field("p_init_Pa", p_init_Pa, h_r.shape)
     else:
@@ -2825,6 +2898,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     mg = _workspace(ny, nx, b)
     par = nx * ny >= _PAR_MIN_NODES
     k_faces = _faces if par else _faces_s
+    k_film = _film if par else _film_s
+    k_lumped_diag = _lumped_diag if par else _lumped_diag_s
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s
     k_masked_copy = _masked_copy if par else _masked_copy_s
@@ -2930,21 +3005,15 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 w_err, w_max = 0.0, float(np.abs(w_t).max())
             p_w = p
         if not (linear and it > 0):
-            h = hr + w_t
-            for k in range(len(regions)):
-                h = h + offsets[k] * masks[k]
-            # Edge nodes (p = ambient) are a cut through a continuous film - for a ring, the
-            # other side's half of the same ring - where the one-sided pressure field under-
-            # estimates the deflection; their film is taken no thinner than at the interior
-            # neighbour (it only enters the Reynolds equation through the edge faces).
-            h[0, :] = np.maximum(h[0, :], h[1, :])
-            h[-1, :] = np.maximum(h[-1, :], h[-2, :])
-            h[:, 0] = np.maximum(h[:, 0], h[:, 1])
-            h[:, -1] = np.maximum(h[:, -1], h[:, -2])
-            # the film must be positive where the Reynolds equation is solved (interior nodes)
-            h_raw = h
-            hmin_raw = float(h[1:-1, 1:-1].min())
-            h = np.maximum(h, h_floor)
+            # h = hr + w (+ the regions' offsets).  Edge nodes (p = ambient) are a cut through a
+            # continuous film - for a ring, the other side's half of the same ring - where the
+            # one-sided pressure field underestimates the deflection; their film is taken no
+            # thinner than at the interior neighbour (it only enters the Reynolds equation
+            # through the edge faces).  The film must be positive where the Reynolds equation is
+            # solved (interior nodes: hmin_raw); h is floored at h_floor.  (One pass, _film.)
+            h_raw, h = np.empty((ny, nx)), np.empty((ny, nx))
+            k_film(hr, w_t, offsets, mask_stack, h_floor, h_raw, h, film_rows)
+            hmin_raw = float(film_rows.min())
             rho = lubricant.density(p)
             eta = lubricant.viscosity(p)
             drho = lubricant.ddensity_dp(p)
@@ -2961,9 +3030,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # Effective influence: near field along the line exactly; the rest of the
             # deflection that a smooth pressure change over the pressurised zone produces
             # (window of the pressurised extent) lumped on the diagonal with weight ein_far.
-            pz = p > pcav
-            ext_x = int(pz.sum(axis=1).max()) // 2
-            ext_y = int(pz.sum(axis=0).max()) // 2
+            ext_x, ext_y = (n // 2 for n in _pressurised_extent(p, pcav))
             K = K_near.copy()
             lump = elastic.window_sum(ext_x, ext_y) - float(K_near.sum())
             K[r] += ein_far * lump
@@ -2979,7 +3046,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # smaller, so the same state measured ~10x worse).
         diag_s = diag
         if not rigid and ein_far != _EIN_FAR:
-            diag_s = diag + ((_EIN_FAR - ein_far) * lump) * (u * wself + dtinv) * rho * interior
+            diag_s = np.empty((ny, nx))
+            k_lumped_diag(diag, ((_EIN_FAR - ein_far) * lump) * (u * wself + dtinv), rho, interior, diag_s)
         k_phi_rows(p, F, diag_s, interior, pcav, rows)
         if rows[:, 2].any():
             message = f"diverged at iteration {it}: non-finite Reynolds residual"

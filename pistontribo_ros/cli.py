@@ -252,16 +252,27 @@ def execute(plan) -> int:
     lub_env.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
     procs, logfiles = {}, {}
 
-    def _term(_signum, _frame):  # SIGTERM: stop the nodes as on Ctrl-C, never orphan them
-        raise KeyboardInterrupt
+    # SIGTERM and Ctrl-C / SIGINT stop the nodes, never orphan them.  The handler only notes the
+    # signal, and the loop below raises KeyboardInterrupt between two spins: raised from the
+    # handler itself, it could land inside rclpy's C++ calls, which turned it into a RuntimeError
+    # ("Unable to convert call argument '0' to Python object", from take_message) that skipped
+    # the interrupted exit (test_cli_a_second_signal_during_shutdown_still_stops_every_node).
+    # SIGINT explicitly too: Python installs its KeyboardInterrupt handler only if SIGINT was not
+    # ignored at start-up, and a job started in the background of a non-interactive shell
+    # (`pistontribo run &` in a script, a supervisor's shell) inherits SIGINT ignored - a SIGINT
+    # then left the run going to its end (seen in that test under such a shell).
+    stop_signals = []
 
-    signal.signal(signal.SIGTERM, _term)
-    # Ctrl-C / SIGINT likewise, explicitly: Python installs its KeyboardInterrupt handler only if
-    # SIGINT was not ignored at start-up, and a job started in the background of a
-    # non-interactive shell (`pistontribo run &` in a script, a supervisor's shell) inherits
-    # SIGINT ignored - a SIGINT then left the run going to its end (seen in
-    # test_cli_a_second_signal_during_shutdown_still_stops_every_node under such a shell)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    def _stop_signal(signum, _frame):
+        stop_signals.append(signum)
+
+    def spin(timeout_s):
+        rclpy.spin_once(node, timeout_sec=timeout_s)
+        if stop_signals:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _stop_signal)
+    signal.signal(signal.SIGINT, _stop_signal)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pistontribo_cli")
     # step: index of the last converged step received (None until the first, the initial state)
@@ -303,13 +314,13 @@ def execute(plan) -> int:
             json.dump({"cli": os.getpid(), **{n: p.pid for n, p in procs.items()}}, fh)
         died = {}  # node name -> time its exit was first seen
         while True:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            spin(0.1)
             dyn = procs["dynamics"].poll()
             if dyn is not None:
                 # drain the last state messages, then decide
                 t_end = time.monotonic() + 1.0
                 while time.monotonic() < t_end:
-                    rclpy.spin_once(node, timeout_sec=0.05)
+                    spin(0.05)
                 rc = 0 if dyn == 0 else 1
                 if dyn != 0:
                     reason = (prog["status"] or {}).get("reason") or _last_error(logs, "dynamics") \

@@ -200,10 +200,7 @@ class ElasticInfluence:
         buf[:ny] = sfft.rfft(p_t.astype(np.float32, copy=False) if single else p_t, n=self._sx, axis=1, workers=wk)
         buf[ny:] = 0.0
         q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
-        if single:
-            _spectrum_product(q, kf)
-        else:
-            q *= kf
+        q *= kf
         q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
         w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
         out_t[...] = w[:, : self.nx]
@@ -238,17 +235,6 @@ class ElasticInfluence:
         sub._deflect_t(pc, wc, single=True)
         _interp_x(wc, c, out_t)
         return out_t
-
-
-@njit(cache=True, parallel=True)
-def _spectrum_product(q, kf):
-    """q *= kf for the single-precision spectrum q and its real kernel kf, row by row on the
-    threads: numpy's single-threaded product took 0.40-0.77 ms against 0.23-0.33 ms at 1800x180
-    (360 x 1801, /tmp/s26/mulb.py), the same bits.  (The double-precision product keeps
-    numpy's: numba's complex product rounds differently.)"""
-    for j in prange(q.shape[0]):
-        for i in range(q.shape[1]):
-            q[j, i] *= kf[j, i]
 
 
 @njit(cache=True, parallel=True)

@@ -908,7 +908,7 @@ def _film(hr, w, offsets, masks, h_floor, h_raw, h, rows):
             for k in range(nreg):
                 v = v + offsets[k] * masks[k, j, i]
             h_raw[j, i] = v
-            h[j, i] = v if not (v < h_floor) else h_floor
+            h[j, i] = _np_max(v, h_floor)
             if 0 < i < nx - 1 and (v < m or v != v):
                 m = v
         rows[j] = m if 0 < j < ny - 1 else np.inf
@@ -916,12 +916,12 @@ def _film(hr, w, offsets, masks, h_floor, h_raw, h, rows):
         for i in range(nx):
             v = _np_max(h_raw[a, i], h_raw[c, i])
             h_raw[a, i] = v
-            h[a, i] = v if not (v < h_floor) else h_floor
+            h[a, i] = _np_max(v, h_floor)
     for a, c in ((0, 1), (nx - 1, nx - 2)):
         for j in range(ny):
             v = _np_max(h_raw[j, a], h_raw[j, c])
             h_raw[j, a] = v
-            h[j, a] = v if not (v < h_floor) else h_floor
+            h[j, a] = _np_max(v, h_floor)
 
 
 @njit(cache=True, parallel=True)

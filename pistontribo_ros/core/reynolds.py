@@ -357,19 +357,28 @@ def _band_solve(W, Lm, piv, n, b, x, ubw):
 
 
 @njit(cache=True)
-def _tri_factor(B, W, n):
-    """Thomas factorisation of a tridiagonal line (b = 1, symmetric M-matrix case):
-    W[i, 0] = sub-diagonal, W[i, 1] = 1 / pivot, W[i, 2] = modified super-diagonal."""
-    cprev = 0.0
+def _tri_factor_pair(B1, B2, W1, W2, n):
+    """Thomas factorisation of two tridiagonal lines (b = 1, symmetric M-matrix case) in one
+    loop, their divisions' latencies overlapped (see _line_pair): W[i, 0] = sub-diagonal,
+    W[i, 1] = 1 / pivot, W[i, 2] = modified super-diagonal."""
+    c1 = c2 = 0.0
     for i in range(n):
-        a = B[i, 0] if i > 0 else 0.0
-        den = B[i, 1] - a * cprev
-        if den == 0.0:
-            den = 1e-300
-        W[i, 0] = a
-        W[i, 1] = 1.0 / den
-        cprev = (B[i, 2] if i < n - 1 else 0.0) / den
-        W[i, 2] = cprev
+        a1 = B1[i, 0] if i > 0 else 0.0
+        a2 = B2[i, 0] if i > 0 else 0.0
+        den1 = B1[i, 1] - a1 * c1
+        den2 = B2[i, 1] - a2 * c2
+        if den1 == 0.0:
+            den1 = 1e-300
+        if den2 == 0.0:
+            den2 = 1e-300
+        W1[i, 0] = a1
+        W2[i, 0] = a2
+        W1[i, 1] = 1.0 / den1
+        W2[i, 1] = 1.0 / den2
+        c1 = (B1[i, 2] if i < n - 1 else 0.0) / den1
+        c2 = (B2[i, 2] if i < n - 1 else 0.0) / den2
+        W1[i, 2] = c1
+        W2[i, 2] = c2
 
 
 @njit(cache=True)
@@ -385,9 +394,11 @@ def _tri_solve(W, n, x):
 @njit(cache=True, parallel=True)
 def _factor_lines(B0, b, W, Lm, piv, ubw):
     ny, nx, nb = B0.shape
-    if b == 1:
-        for j in prange(ny):
-            _tri_factor(B0[j], W[j], nx)
+    if b == 1:  # (two lines at a time: see _line_pair)
+        for jp in prange((ny + 1) // 2):
+            j1 = 2 * jp
+            j2 = min(j1 + 1, ny - 1)
+            _tri_factor_pair(B0[j1], B0[j2], W[j1], W[j2], nx)
         return
     for j in prange(ny):
         for i in range(nx):
@@ -616,32 +627,72 @@ def _tri_row_gather(r, Bmj, Bpj, em, ep, fm, fp, i, nx):
     return s
 
 
+# Line pairs: the zebra kernels of tridiagonal lines solve two lines of a colour, j and j + 2,
+# in one loop, their chains of dependent operations (the Thomas passes, a multiply-add and a
+# multiply a node forwards, a multiply-add backwards) interleaved, so that the core overlaps
+# them; the backward pass carries its unknown in a register instead of reloading the one just
+# stored.  The same operations in the same order on each line: the same numbers bit for bit.
+# A fine 1800x180 half sweep 0.32 -> 0.21 ms on 2 threads (/tmp/s27/tri.py).  An odd last line
+# of a colour is solved as both lines of its pair (identical values, stored twice).
+
+@njit(cache=True)
+def _line_pair(color, jp, ny):
+    """The lines of pair jp of a colour: j1 = color + 4 jp and j2 = j1 + 2 (j1 again past the
+    last line)."""
+    j1 = color + 4 * jp
+    j2 = j1 + 2
+    return j1, (j2 if j2 < ny else j1)
+
+
+@njit(cache=True, inline="always")
+def _tri_back_pair(W1, W2, e1, e2, nx):
+    """The backward Thomas pass of two lines in place (e1, e2 hold the forward pass).  Inlined
+    in numba's IR, so it takes its caller's fastmath flags (_zebra_sweep_yd fuses the
+    multiply-adds, _zebra_sweep_tri does not), as the loop it replaced did."""
+    x1 = e1[nx - 1]
+    x2 = e2[nx - 1]
+    for i in range(nx - 2, -1, -1):
+        x1 = e1[i] - W1[i, 2] * x1
+        x2 = e2[i] - W2[i, 2] * x2
+        e1[i] = x1
+        e2[i] = x2
+
+
 @njit(cache=True, parallel=True)
 def _zebra_sweep_tri(W, Bm, Bp, rhs, e, color):
-    """_zebra_sweep for b = 1: gather and forward Thomas pass fused, solved in place in e[j]."""
+    """_zebra_sweep for b = 1: gather and forward Thomas pass fused, solved in place in e[j]
+    (two lines at a time, see _line_pair)."""
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
-    for jj in prange(nl):
-        j = color + 2 * jj
-        ej = e[j]
-        Wj = W[j]
-        rj = rhs[j]
-        Bmj = Bm[j]
-        Bpj = Bp[j]
-        fm, fp, em, ep = _nbr_lines(e, j)
-        y = (_tri_row_gather(rj[0], Bmj, Bpj, em, ep, fm, fp, 0, nx)) * Wj[0, 1]
-        ej[0] = y
+    for jp in prange((nl + 1) // 2):
+        j1, j2 = _line_pair(color, jp, ny)
+        e1, e2 = e[j1], e[j2]
+        W1, W2 = W[j1], W[j2]
+        r1, r2 = rhs[j1], rhs[j2]
+        Bm1, Bm2 = Bm[j1], Bm[j2]
+        Bp1, Bp2 = Bp[j1], Bp[j2]
+        fm1, fp1, em1, ep1 = _nbr_lines(e, j1)
+        fm2, fp2, em2, ep2 = _nbr_lines(e, j2)
+        y1 = (_tri_row_gather(r1[0], Bm1, Bp1, em1, ep1, fm1, fp1, 0, nx)) * W1[0, 1]
+        y2 = (_tri_row_gather(r2[0], Bm2, Bp2, em2, ep2, fm2, fp2, 0, nx)) * W2[0, 1]
+        e1[0] = y1
+        e2[0] = y2
         for i in range(1, nx - 1):
-            s = rj[i] - (Bmj[i, 0] * em[i - 1] + Bmj[i, 1] * em[i] + Bmj[i, 2] * em[i + 1]) * fm \
-                - (Bpj[i, 0] * ep[i - 1] + Bpj[i, 1] * ep[i] + Bpj[i, 2] * ep[i + 1]) * fp
-            y = (s - Wj[i, 0] * y) * Wj[i, 1]
-            ej[i] = y
+            s1 = r1[i] - (Bm1[i, 0] * em1[i - 1] + Bm1[i, 1] * em1[i] + Bm1[i, 2] * em1[i + 1]) * fm1 \
+                - (Bp1[i, 0] * ep1[i - 1] + Bp1[i, 1] * ep1[i] + Bp1[i, 2] * ep1[i + 1]) * fp1
+            s2 = r2[i] - (Bm2[i, 0] * em2[i - 1] + Bm2[i, 1] * em2[i] + Bm2[i, 2] * em2[i + 1]) * fm2 \
+                - (Bp2[i, 0] * ep2[i - 1] + Bp2[i, 1] * ep2[i] + Bp2[i, 2] * ep2[i + 1]) * fp2
+            y1 = (s1 - W1[i, 0] * y1) * W1[i, 1]
+            y2 = (s2 - W2[i, 0] * y2) * W2[i, 1]
+            e1[i] = y1
+            e2[i] = y2
         if nx > 1:
             i = nx - 1
-            s = _tri_row_gather(rj[i], Bmj, Bpj, em, ep, fm, fp, i, nx)
-            ej[i] = (s - Wj[i, 0] * y) * Wj[i, 1]
-        for i in range(nx - 2, -1, -1):
-            ej[i] -= Wj[i, 2] * ej[i + 1]
+            s1 = _tri_row_gather(r1[i], Bm1, Bp1, em1, ep1, fm1, fp1, i, nx)
+            s2 = _tri_row_gather(r2[i], Bm2, Bp2, em2, ep2, fm2, fp2, i, nx)
+            e1[i] = (s1 - W1[i, 0] * y1) * W1[i, 1]
+            e2[i] = (s2 - W2[i, 0] * y2) * W2[i, 1]
+        _tri_back_pair(W1, W2, e1, e2, nx)
 
 
 @njit(cache=True, parallel=True)
@@ -781,6 +832,26 @@ def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color, D, U32, L32, plai
     (``contract``: multiply-adds fused.)"""
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
+    if b == 1:  # gather fused with the forward Thomas pass, solved in place, two lines at a time
+        for jp in prange((nl + 1) // 2):
+            j1, j2 = _line_pair(color, jp, ny)
+            e1, e2 = e[j1], e[j2]
+            W1, W2 = W[j1], W[j2]
+            r1, r2 = rhs[j1], rhs[j2]
+            ym1, ym2 = ym[j1], ym[j2]
+            yp1, yp2 = yp[j1], yp[j2]
+            fm1, fp1, em1, ep1 = _nbr_lines(e, j1)
+            fm2, fp2, em2, ep2 = _nbr_lines(e, j2)
+            y1 = y2 = 0.0
+            for i in range(nx):
+                s1 = r1[i] - fm1 * ym1[i] * em1[i] - fp1 * yp1[i] * ep1[i]
+                s2 = r2[i] - fm2 * ym2[i] * em2[i] - fp2 * yp2[i] * ep2[i]
+                y1 = (s1 - W1[i, 0] * y1) * W1[i, 1]
+                y2 = (s2 - W2[i, 0] * y2) * W2[i, 1]
+                e1[i] = y1
+                e2[i] = y2
+            _tri_back_pair(W1, W2, e1, e2, nx)
+        return
     for jj in prange(nl):
         j = color + 2 * jj
         ej = e[j]
@@ -788,16 +859,7 @@ def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color, D, U32, L32, plai
         ymj = ym[j]
         ypj = yp[j]
         fm, fp, em, ep = _nbr_lines(e, j)
-        if b == 1:  # gather fused with the forward Thomas pass, solved in place
-            Wj = W[j]
-            y = 0.0
-            for i in range(nx):
-                s = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
-                y = (s - Wj[i, 0] * y) * Wj[i, 1]
-                ej[i] = y
-            for i in range(nx - 2, -1, -1):
-                ej[i] -= Wj[i, 2] * ej[i + 1]
-        elif plain[j]:  # gather fused with the forward pass (unit L), then U, in place
+        if plain[j]:  # gather fused with the forward pass (unit L), then U, in place
             Lj = L32[j]
             Uj = U32[j]
             Dj = D[j]
@@ -1241,37 +1303,82 @@ def _front_extend(p, pc, F, S, Axf, dx, out):
 
 
 @njit(cache=True)
-def _bs_line(a, d, c, q, free, z):
-    """Brennan-Schwartz projected Thomas algorithm on one tridiagonal line (sub-diagonal a,
-    diagonal d, super-diagonal c, right-hand side q; d and q are overwritten): elimination from
-    the last node (upstream) to the first, back-substitution from the first (downstream) with
-    z = max(z, 0) on the ``free`` nodes.  The eliminated diagonal is kept as its inverse (d is
-    overwritten by it), so the back-substitution's chain of dependent operations has no
-    division: 1.54 -> 0.94 ms for 90 lines of 1800 nodes on 2 threads, the same numbers to
-    3e-16 (/tmp/s25/bs.py)."""
-    n = d.shape[0]
-    dn = d[n - 1]
-    inv = 1.0 / (dn if dn != 0.0 else 1e-300)
-    d[n - 1] = inv
+def _bs_pair(a1, d1, c1, q1, f1, z1, a2, d2, c2, q2, f2, z2):
+    """Brennan-Schwartz projected Thomas algorithm on two tridiagonal lines at once (their
+    chains interleaved, see _line_pair): sub-diagonal a, diagonal d, super-diagonal c,
+    right-hand side q (d and q are overwritten): elimination from the last node (upstream) to
+    the first, back-substitution from the first (downstream) with z = max(z, 0) on the free
+    nodes f.  The eliminated diagonal is kept as its inverse (d is overwritten by it), so the
+    back-substitution's chain of dependent operations has no division: 1.54 -> 0.94 ms for 90
+    lines of 1800 nodes on 2 threads, the same numbers to 3e-16 (/tmp/s25/bs.py)."""
+    n = d1.shape[0]
+    dn1 = d1[n - 1]
+    dn2 = d2[n - 1]
+    inv1 = 1.0 / (dn1 if dn1 != 0.0 else 1e-300)
+    inv2 = 1.0 / (dn2 if dn2 != 0.0 else 1e-300)
+    d1[n - 1] = inv1
+    d2[n - 1] = inv2
+    qn1 = q1[n - 1]
+    qn2 = q2[n - 1]
     for i in range(n - 2, -1, -1):
-        m = c[i] * inv
-        di = d[i] - m * a[i + 1]
-        q[i] -= m * q[i + 1]
-        inv = 1.0 / (di if di != 0.0 else 1e-300)
-        d[i] = inv
-    zp = 0.0
+        m1 = c1[i] * inv1
+        m2 = c2[i] * inv2
+        di1 = d1[i] - m1 * a1[i + 1]
+        di2 = d2[i] - m2 * a2[i + 1]
+        qn1 = q1[i] - m1 * qn1
+        qn2 = q2[i] - m2 * qn2
+        q1[i] = qn1
+        q2[i] = qn2
+        inv1 = 1.0 / (di1 if di1 != 0.0 else 1e-300)
+        inv2 = 1.0 / (di2 if di2 != 0.0 else 1e-300)
+        d1[i] = inv1
+        d2[i] = inv2
+    zp1 = zp2 = 0.0
     for i in range(n):
-        v = (q[i] - a[i] * zp) * d[i]
-        if free[i] and v < 0.0:
-            v = 0.0
-        z[i] = v
-        zp = v
+        v1 = (q1[i] - a1[i] * zp1) * d1[i]
+        v2 = (q2[i] - a2[i] * zp2) * d2[i]
+        if f1[i] and v1 < 0.0:
+            v1 = 0.0
+        if f2[i] and v2 < 0.0:
+            v2 = 0.0
+        z1[i] = v1
+        z2[i] = v2
+        zp1 = v1
+        zp2 = v2
+
+
+@njit(cache=True)
+def _lcp_line_system(B0, ym, yp, F, p, pcav, free_ok, dP, j, a, d, c, q):
+    """Line j's linearised complementarity system of _lcp_lines in z = p + dP - pcav."""
+    ny, nx = p.shape
+    for i in range(nx):
+        z0 = p[j, i] - pcav
+        if not free_ok[j, i]:
+            a[i] = 0.0
+            d[i] = 1.0
+            c[i] = 0.0
+            q[i] = z0
+            continue
+        g = F[j, i]
+        if j > 0:
+            g += ym[j, i] * dP[j - 1, i]
+        if j < ny - 1:
+            g += yp[j, i] * dP[j + 1, i]
+        a[i] = B0[j, i, 0] if i > 0 else 0.0
+        d[i] = B0[j, i, 1]
+        c[i] = B0[j, i, 2] if i < nx - 1 else 0.0
+        s = d[i] * z0 - g
+        if i > 0:
+            s += a[i] * (p[j, i - 1] - pcav)
+        if i < nx - 1:
+            s += c[i] * (p[j, i + 1] - pcav)
+        q[i] = s
 
 
 @njit(cache=True, parallel=True)
 def _lcp_lines(B0, ym, yp, F, p, pcav, free_ok, up_high, color, dP):
     """Projected x-line relaxation of the linearised complementarity problem (tridiagonal
-    line Jacobian, b = 1) on the lines j = color, color + 2, ... (in parallel).
+    line Jacobian, b = 1) on the lines j = color, color + 2, ... (in parallel, two at a time).
 
     Line j solves ``z >= 0, G(z) = F_j + B0_j (z - z0) + ym_j dP_{j-1} + yp_j dP_{j+1} >= 0,
     z G(z) = 0`` for z = p + dP - pcav (nodes with ``free_ok`` False keep dP = 0) by the
@@ -1283,42 +1390,21 @@ def _lcp_lines(B0, ym, yp, F, p, pcav, free_ok, up_high, color, dP):
     outer semismooth Newton iteration corrects.  Writes dP on the lines of this colour."""
     ny, nx = p.shape
     nl = (ny - color + 1) // 2
-    for jj in prange(nl):
-        j = color + 2 * jj
-        a = np.empty(nx)
-        d = np.empty(nx)
-        c = np.empty(nx)
-        q = np.empty(nx)
-        for i in range(nx):
-            z0 = p[j, i] - pcav
-            if not free_ok[j, i]:
-                a[i] = 0.0
-                d[i] = 1.0
-                c[i] = 0.0
-                q[i] = z0
-                continue
-            g = F[j, i]
-            if j > 0:
-                g += ym[j, i] * dP[j - 1, i]
-            if j < ny - 1:
-                g += yp[j, i] * dP[j + 1, i]
-            a[i] = B0[j, i, 0] if i > 0 else 0.0
-            d[i] = B0[j, i, 1]
-            c[i] = B0[j, i, 2] if i < nx - 1 else 0.0
-            s = d[i] * z0 - g
-            if i > 0:
-                s += a[i] * (p[j, i - 1] - pcav)
-            if i < nx - 1:
-                s += c[i] * (p[j, i + 1] - pcav)
-            q[i] = s
-        z = np.empty(nx)
-        fr = free_ok[j]
+    for jp in prange((nl + 1) // 2):
+        j1, j2 = _line_pair(color, jp, ny)
+        sys1 = np.empty((5, nx))  # a, d, c, q, z of each line
+        sys2 = np.empty((5, nx))
+        _lcp_line_system(B0, ym, yp, F, p, pcav, free_ok, dP, j1, sys1[0], sys1[1], sys1[2], sys1[3])
+        _lcp_line_system(B0, ym, yp, F, p, pcav, free_ok, dP, j2, sys2[0], sys2[1], sys2[2], sys2[3])
+        f1, f2 = free_ok[j1], free_ok[j2]
         if up_high:
-            _bs_line(a, d, c, q, fr, z)
-        else:  # the same elimination on the mirrored line (sub- and super-diagonal swap)
-            _bs_line(c[::-1], d[::-1], a[::-1], q[::-1], fr[::-1], z[::-1])
+            _bs_pair(sys1[0], sys1[1], sys1[2], sys1[3], f1, sys1[4], sys2[0], sys2[1], sys2[2], sys2[3], f2, sys2[4])
+        else:  # the same elimination on the mirrored lines (sub- and super-diagonal swap)
+            _bs_pair(sys1[2, ::-1], sys1[1, ::-1], sys1[0, ::-1], sys1[3, ::-1], f1[::-1], sys1[4, ::-1],
+                     sys2[2, ::-1], sys2[1, ::-1], sys2[0, ::-1], sys2[3, ::-1], f2[::-1], sys2[4, ::-1])
         for i in range(nx):
-            dP[j, i] = z[i] - (p[j, i] - pcav)
+            dP[j1, i] = sys1[4, i] - (p[j1, i] - pcav)
+            dP[j2, i] = sys2[4, i] - (p[j2, i] - pcav)
 
 
 @njit(cache=True, inline="always")  # (a call per node: no array reference counting)

@@ -1050,26 +1050,58 @@ def _couette_self_weights(nx, u, dx, out):
                 out[i] += ws[q]
 
 
+@njit(cache=True)
+def _upwind_line(gj, u, dx, c):
+    """c[i] = the upwind d/dx of line gj at its interior nodes i = 1..nx-2 (_couette_weights'
+    stencils, the 3-node one unrolled: the same sums in the same order, without a call and a
+    branch per node)."""
+    nx = gj.shape[0]
+    if nx < 3:
+        return
+    if u >= 0.0:
+        c[1] = 0.0
+        c[1] += (1.0 / dx) * gj[1]
+        c[1] += (-1.0 / dx) * gj[0]
+        w0, w1, w2 = 1.5 / dx, -2.0 / dx, 0.5 / dx
+        for i in range(2, nx - 1):
+            ci = 0.0
+            ci += w0 * gj[i]
+            ci += w1 * gj[i - 1]
+            ci += w2 * gj[i - 2]
+            c[i] = ci
+        return
+    w0, w1, w2 = -1.5 / dx, 2.0 / dx, -0.5 / dx
+    for i in range(1, nx - 2):
+        ci = 0.0
+        ci += w0 * gj[i]
+        ci += w1 * gj[i + 1]
+        ci += w2 * gj[i + 2]
+        c[i] = ci
+    i = nx - 2
+    c[i] = 0.0
+    c[i] += (1.0 / dx) * gj[i + 1]
+    c[i] += (-1.0 / dx) * gj[i]
+
+
 @njit(cache=True, parallel=True)
 def _residual(p, g, gp, Axf, Ayf, u, dx, dy, dtinv, F):
     ny, nx = p.shape
     idx2 = 1.0 / (dx * dx)
     idy2 = 1.0 / (dy * dy)
     for j in prange(ny):
-        ms = np.empty(3, dtype=np.int64)
-        ws = np.empty(3)
-        for i in range(nx):
-            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
-                F[j, i] = 0.0
-                continue
+        Fj = F[j]
+        if j == 0 or j == ny - 1:
+            Fj[:] = 0.0
+            continue
+        c = np.empty(nx)
+        _upwind_line(g[j], u, dx, c)
+        Fj[0] = 0.0
+        Fj[nx - 1] = 0.0
+        for i in range(1, nx - 1):
             pc = p[j, i]
             pois = (Axf[j, i] * (p[j, i + 1] - pc) - Axf[j, i - 1] * (pc - p[j, i - 1])) * idx2 \
                 + (Ayf[j, i] * (p[j + 1, i] - pc) - Ayf[j - 1, i] * (pc - p[j - 1, i])) * idy2
-            nm = _couette_weights(i, nx, u, dx, ms, ws)
-            c = 0.0
-            for q in range(nm):
-                c += ws[q] * g[j, ms[q]]
-            F[j, i] = -pois + u * c + dtinv * (g[j, i] - gp[j, i])
+            Fj[i] = -pois + u * c[i] + dtinv * (g[j, i] - gp[j, i])
 
 
 @njit(cache=True, parallel=True)
@@ -1261,17 +1293,16 @@ def _source(p, g, gp, u, dx, dtinv, S):
     """Couette + squeeze part of the residual (no Poiseuille)."""
     ny, nx = p.shape
     for j in prange(ny):
-        ms = np.empty(3, dtype=np.int64)
-        ws = np.empty(3)
-        for i in range(nx):
-            if i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
-                S[j, i] = 0.0
-                continue
-            nm = _couette_weights(i, nx, u, dx, ms, ws)
-            c = 0.0
-            for q in range(nm):
-                c += ws[q] * g[j, ms[q]]
-            S[j, i] = u * c + dtinv * (g[j, i] - gp[j, i])
+        Sj = S[j]
+        if j == 0 or j == ny - 1:
+            Sj[:] = 0.0
+            continue
+        c = np.empty(nx)
+        _upwind_line(g[j], u, dx, c)
+        Sj[0] = 0.0
+        Sj[nx - 1] = 0.0
+        for i in range(1, nx - 1):
+            Sj[i] = u * c[i] + dtinv * (g[j, i] - gp[j, i])
 
 
 @njit(cache=True, parallel=True)

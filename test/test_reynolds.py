@@ -668,6 +668,37 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
 
 
 @pytest.mark.parametrize("b", [1, 3])
+@pytest.mark.parametrize("serial", [False, True])
+def test_masked_update_after_an_active_set_change_equals_a_fresh_masked_copy(b, serial):
+    # a linear problem keeps its unmasked rows: after a change of the active set only the rows
+    # that read a changed node are written again, and the operator is the fresh copy's
+    from pistontribo_ros.core import reynolds as R
+    sfx = "_s" if serial else ""
+    rng = np.random.default_rng(11)
+    ny, nx = 9, 31
+    nb = 2 * b + 1
+    B0u = rng.standard_normal((ny, nx, nb))
+    ymu, ypu = rng.standard_normal((ny, nx)), rng.standard_normal((ny, nx))
+    fixed0 = rng.uniform(size=(ny, nx)) < 0.4
+    fixed1 = fixed0.copy()
+    for j, i in ((0, 0), (4, 15), (4, 16), (8, 30), (2, 1), (6, 29)):  # edges, neighbours, corners
+        fixed1[j, i] = not fixed1[j, i]
+    out = [np.full((ny, nx, nb), np.nan), *(np.full((ny, nx), np.nan) for _ in range(3))]
+    getattr(R, "_masked_copy" + sfx)(fixed0, b, B0u, ymu, ypu, *out)
+    before = [a.copy() for a in out]
+    getattr(R, "_masked_update" + sfx)(fixed1, fixed1 != fixed0, b, B0u, ymu, ypu, *out)
+    fresh = [np.full((ny, nx, nb), np.nan), *(np.full((ny, nx), np.nan) for _ in range(3))]
+    getattr(R, "_masked_copy" + sfx)(fixed1, b, B0u, ymu, ypu, *fresh)
+    for a, f in zip(out, fresh):
+        np.testing.assert_array_equal(a, f)
+    assert any(not np.array_equal(a, f) for a, f in zip(before, fresh))  # (the change did change rows)
+    # with nothing changed nothing is written
+    getattr(R, "_masked_update" + sfx)(fixed1, np.zeros_like(fixed1), b, B0u * np.nan, ymu, ypu, *out)
+    for a, f in zip(out, fresh):
+        np.testing.assert_array_equal(a, f)
+
+
+@pytest.mark.parametrize("b", [1, 3])
 def test_fine_level_kernels_with_centre_only_y_coupling_equal_the_banded_ones(b):
     # the assembled EIN Jacobian couples neighbour x-lines by the Poiseuille y-flux alone (its
     # near field and the Couette stencil run along x): Bm, Bp hold their centre entries only,

@@ -1264,6 +1264,26 @@ def _take_step(p, dp, om, pcav, amb, interior, fixed, keep, p_new, rows):
         rows[j, 1] = pm
 
 
+@njit(cache=True, inline="always")
+def _masked_node(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask, j, i):
+    """Node (j, i)'s row of _masked_copy."""
+    ny, nx, nb = B0.shape
+    if fixed[j, i]:
+        mask[j, i] = 0.0
+        for k in range(nb):
+            B0[j, i, k] = 0.0
+        B0[j, i, b] = 1.0
+        ym[j, i] = 0.0
+        yp[j, i] = 0.0
+        return
+    mask[j, i] = 1.0
+    for k in range(nb):
+        col = i + k - b
+        B0[j, i, k] = B0u[j, i, k] if col >= 0 and col < nx and not fixed[j, col] else 0.0
+    ym[j, i] = ymu[j, i] if j > 0 and not fixed[j - 1, i] else 0.0
+    yp[j, i] = ypu[j, i] if j < ny - 1 and not fixed[j + 1, i] else 0.0
+
+
 @njit(cache=True, parallel=True)
 def _masked_copy(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask):
     """B0, ym, yp = the unmasked rows B0u, ymu, ypu (_assemble) with the fixed nodes taken out:
@@ -1272,20 +1292,37 @@ def _masked_copy(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask):
     ny, nx, nb = B0.shape
     for j in prange(ny):
         for i in range(nx):
-            if fixed[j, i]:
-                mask[j, i] = 0.0
-                for k in range(nb):
-                    B0[j, i, k] = 0.0
-                B0[j, i, b] = 1.0
-                ym[j, i] = 0.0
-                yp[j, i] = 0.0
-                continue
-            mask[j, i] = 1.0
-            for k in range(nb):
-                col = i + k - b
-                B0[j, i, k] = B0u[j, i, k] if col >= 0 and col < nx and not fixed[j, col] else 0.0
-            ym[j, i] = ymu[j, i] if j > 0 and not fixed[j - 1, i] else 0.0
-            yp[j, i] = ypu[j, i] if j < ny - 1 and not fixed[j + 1, i] else 0.0
+            _masked_node(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask, j, i)
+
+
+@njit(cache=True, parallel=True)
+def _masked_update(fixed, changed, b, B0u, ymu, ypu, B0, ym, yp, mask):
+    """_masked_copy after a change of the active set (``changed``: where fixed differs from the
+    set of the last copy), with the unmasked rows unchanged since: only the rows that read a
+    changed node (the node itself, its line neighbours within b, the nodes beside it on the
+    lines j - 1 and j + 1) are written again."""
+    ny, nx, nb = B0.shape
+    for j in prange(ny):
+        j0, j1 = max(j - 1, 0), min(j + 1, ny - 1)
+        near = False
+        for jj in range(j0, j1 + 1):
+            for i in range(nx):
+                if changed[jj, i]:
+                    near = True
+                    break
+            if near:
+                break
+        if not near:
+            continue
+        for i in range(nx):
+            hit = (j > 0 and changed[j - 1, i]) or (j < ny - 1 and changed[j + 1, i])
+            if not hit:
+                for col in range(max(i - b, 0), min(i + b, nx - 1) + 1):
+                    if changed[j, col]:
+                        hit = True
+                        break
+            if hit:
+                _masked_node(fixed, b, B0u, ymu, ypu, B0, ym, yp, mask, j, i)
 
 
 @njit(cache=True, parallel=True)
@@ -1708,6 +1745,7 @@ _lumped_diag_s = _serial_twin(_lumped_diag)
 _residual_s = _serial_twin(_residual)
 _assemble_s = _serial_twin(_assemble)
 _masked_copy_s = _serial_twin(_masked_copy)
+_masked_update_s = _serial_twin(_masked_update)
 _source_s = _serial_twin(_source)
 _front_extend_s = _serial_twin(_front_extend)
 _newton_bands_s = _serial_twin(_newton_bands)
@@ -2688,6 +2726,13 @@ def _workspace(ny, nx, b):
     return mg
 
 
+@functools.lru_cache(maxsize=4)
+def _rigid_influence(nx, ny, dx, dy):
+    """ElasticInfluence.zero of a grid, built once (its construction, a zero kernel of
+    (2 nx - 1) x (2 ny - 1), took 0.9 ms of a rigid 1800x180 solve); the solver only reads it."""
+    return ElasticInfluence.zero(nx, ny, dx, dy)
+
+
 # ============================================================================ public records
 
 @dataclass(frozen=True)
@@ -2934,7 +2979,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         if np.any(rho_prev <= 0):
             raise SolverInputError("rho_prev: density must be positive")
     if elastic is None:
-        elastic = ElasticInfluence.zero(nx, ny, dx, dy)
+        elastic = _rigid_influence(nx, ny, dx, dy)
     elif not isinstance(elastic, ElasticInfluence):
         raise SolverInputError(f"elastic: must be an ElasticInfluence or None, got {type(elastic).__name__}")
     elif elastic.shape != (nx, ny) or not (math.isclose(elastic.dx_m, dx, rel_tol=1e-9)
@@ -3020,6 +3065,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_residual = _residual if par else _residual_s
     k_assemble = _assemble if par else _assemble_s
     k_masked_copy = _masked_copy if par else _masked_copy_s
+    k_masked_update = _masked_update if par else _masked_update_s
     k_source = _source if par else _source_s
     k_front_extend = _front_extend if par else _front_extend_s
     k_lcp_lines = _lcp_lines if par else _lcp_lines_s
@@ -3318,7 +3364,14 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                  and res_norm <= rtol_res and pchange <= _CHORD_PCHANGE and not coarse_stale
                  and fixed_prev is not None and np.array_equal(fixed, fixed_prev) and np.array_equal(K, op.K))
         if not chord and not (linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)):
-            k_masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
+            if linear and fixed_prev is not None:
+                # (the unmasked rows of a linear problem are those of the last copy: only the rows
+                # next to the nodes whose state changed are written again, 0.03 % of the nodes in
+                # the rigid bench's second Newton iteration)
+                k_masked_update(fixed, fixed != fixed_prev, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp,
+                                L0.mask)
+            else:
+                k_masked_copy(fixed, b, L0.B0u, L0.ymu, L0.ypu, L0.B0, L0.ym, L0.yp, L0.mask)
             keep = (rigid and fixed_setup is not None
                     and np.count_nonzero(fixed != fixed_setup) <= _MG_KEEP * fixed.size)
             mg.setup(coarse=not keep)
@@ -3419,7 +3472,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
                 # diagonal converged it in 31): keep the lumped weight for the rest of the solve
                 ein_far = _EIN_FAR
                 ein_auto = False
-        dp = e + dpA
+        dp = e  # (in place: the next linear solve starts from e = 0)
+        dp += dpA
         if line_lcp:
             dp += dP
         # ----- floating offsets: elastic, from the bordered GMRES (above); rigid, by the Schur
@@ -3510,8 +3564,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     result = ReynoldsResult(
         success=bool(success), message=message, nit=int(nit),
         p_Pa=np.ascontiguousarray(p.T), h_m=np.ascontiguousarray(h.T),
-        deflection_m=np.ascontiguousarray(w_t.T), rho=np.ascontiguousarray(rho.T),
-        eta=np.ascontiguousarray(eta.T), offsets_m=tuple(float(c) for c in offsets),
+        deflection_m=np.zeros((nx, ny)) if rigid else np.ascontiguousarray(w_t.T),
+        rho=np.ascontiguousarray(rho.T), eta=np.ascontiguousarray(eta.T), offsets_m=tuple(float(c) for c in offsets),
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
         dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),

@@ -759,7 +759,17 @@ def _factor_lines_yd(B0, b, W, Lm, piv, ubw, D, U32, L32, plain):
         for i in range(nx):
             for k in range(nb):
                 Ws[i, k] = B0j[i, k]
-        if _band_lu_plain(Ws, nx, b, D[j], U32[j], L32[j]):
+        # (b as a constant where it can be: the call is inlined with its loops' bounds known,
+        # 6.1 -> 2.6 ms for the 180 lines of 1800 nodes at b = 4, /tmp/s27/fac3.py)
+        if b == 4:
+            ok = _band_lu_plain(Ws, nx, 4, D[j], U32[j], L32[j])
+        elif b == 3:
+            ok = _band_lu_plain(Ws, nx, 3, D[j], U32[j], L32[j])
+        elif b == 2:
+            ok = _band_lu_plain(Ws, nx, 2, D[j], U32[j], L32[j])
+        else:
+            ok = _band_lu_plain(Ws, nx, b, D[j], U32[j], L32[j])
+        if ok:
             plain[j] = True
             ubw[j] = b
             continue
@@ -825,11 +835,61 @@ def _band_lu_plain(Ws, n, b, D, U32, L32):
     return True
 
 
+@njit(cache=True, inline="always")
+def _plain_pair_solve(ym, yp, rhs, e, j1, j2, D, U32, L32):
+    """Lines j1 and j2 of _zebra_sweep_yd with compact factors (j2 = j1: one line, solved as
+    both), their chains interleaved (see _line_pair): the gather fused with the forward pass
+    (unit L), then U, in place; the passes keep each line's last 4 unknowns in registers, the
+    newest subtracted last.  Inlined: the caller's fused multiply-adds."""
+    ny, nx = e.shape
+    e1, e2 = e[j1], e[j2]
+    r1, r2 = rhs[j1], rhs[j2]
+    m1, m2 = ym[j1], ym[j2]
+    p1, p2 = yp[j1], yp[j2]
+    fm1, fp1, em1, ep1 = _nbr_lines(e, j1)
+    fm2, fp2, em2, ep2 = _nbr_lines(e, j2)
+    La, Lb = L32[j1], L32[j2]
+    Ua, Ub = U32[j1], U32[j2]
+    Da, Db = D[j1], D[j2]
+    a1 = a2 = a3 = a4 = 0.0
+    b1 = b2 = b3 = b4 = 0.0
+    for i in range(nx):
+        s = (r1[i] - fm1 * m1[i] * em1[i] - fp1 * p1[i] * ep1[i]
+             - La[i, 3] * a4 - La[i, 2] * a3 - La[i, 1] * a2) - La[i, 0] * a1
+        t = (r2[i] - fm2 * m2[i] * em2[i] - fp2 * p2[i] * ep2[i]
+             - Lb[i, 3] * b4 - Lb[i, 2] * b3 - Lb[i, 1] * b2) - Lb[i, 0] * b1
+        e1[i] = s
+        e2[i] = t
+        a4 = a3
+        a3 = a2
+        a2 = a1
+        a1 = s
+        b4 = b3
+        b3 = b2
+        b2 = b1
+        b1 = t
+    a1 = a2 = a3 = a4 = 0.0
+    b1 = b2 = b3 = b4 = 0.0
+    for i in range(nx - 1, -1, -1):
+        s = (e1[i] * Da[i] - Ua[i, 3] * a4 - Ua[i, 2] * a3 - Ua[i, 1] * a2) - Ua[i, 0] * a1
+        t = (e2[i] * Db[i] - Ub[i, 3] * b4 - Ub[i, 2] * b3 - Ub[i, 1] * b2) - Ub[i, 0] * b1
+        e1[i] = s
+        e2[i] = t
+        a4 = a3
+        a3 = a2
+        a2 = a1
+        a1 = s
+        b4 = b3
+        b3 = b2
+        b2 = b1
+        b1 = t
+
+
 @njit(cache=True, parallel=True, fastmath={"contract"})
 def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color, D, U32, L32, plain):
     """x-line Gauss-Seidel of the fine level on the lines j = color, color + 2, ...: the
-    compact factors of _factor_lines_yd on the lines plain[j], else the general ones.
-    (``contract``: multiply-adds fused.)"""
+    compact factors of _factor_lines_yd on the lines plain[j], else the general ones; two lines
+    at a time (_line_pair).  (``contract``: multiply-adds fused.)"""
     ny, nx = e.shape
     nl = (ny - color + 1) // 2
     if b == 1:  # gather fused with the forward Thomas pass, solved in place, two lines at a time
@@ -852,35 +912,22 @@ def _zebra_sweep_yd(W, Lm, piv, ubw, ym, yp, b, rhs, e, color, D, U32, L32, plai
                 e2[i] = y2
             _tri_back_pair(W1, W2, e1, e2, nx)
         return
-    for jj in prange(nl):
-        j = color + 2 * jj
-        ej = e[j]
-        rj = rhs[j]
-        ymj = ym[j]
-        ypj = yp[j]
-        fm, fp, em, ep = _nbr_lines(e, j)
-        if plain[j]:  # gather fused with the forward pass (unit L), then U, in place
-            Lj = L32[j]
-            Uj = U32[j]
-            Dj = D[j]
-            x1 = x2 = x3 = x4 = 0.0  # the last 4 unknowns (the newest subtracted last)
-            for i in range(nx):
-                s = (rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
-                     - Lj[i, 3] * x4 - Lj[i, 2] * x3 - Lj[i, 1] * x2) - Lj[i, 0] * x1
-                ej[i] = s
-                x4 = x3
-                x3 = x2
-                x2 = x1
-                x1 = s
-            x1 = x2 = x3 = x4 = 0.0
-            for i in range(nx - 1, -1, -1):
-                s = (ej[i] * Dj[i] - Uj[i, 3] * x4 - Uj[i, 2] * x3 - Uj[i, 1] * x2) - Uj[i, 0] * x1
-                ej[i] = s
-                x4 = x3
-                x3 = x2
-                x2 = x1
-                x1 = s
-        else:  # gathered into e[j] (its own gather reads only the neighbour lines), solved in place
+    for jp in prange((nl + 1) // 2):  # (two lines at a time where both have compact factors)
+        j1, j2 = _line_pair(color, jp, ny)
+        if plain[j1] and plain[j2]:
+            _plain_pair_solve(ym, yp, rhs, e, j1, j2, D, U32, L32)
+            continue
+        for q in range(2 if j2 != j1 else 1):
+            j = j1 if q == 0 else j2
+            if plain[j]:
+                _plain_pair_solve(ym, yp, rhs, e, j, j, D, U32, L32)
+                continue
+            # gathered into e[j] (its own gather reads only the neighbour lines), solved in place
+            ej = e[j]
+            rj = rhs[j]
+            ymj = ym[j]
+            ypj = yp[j]
+            fm, fp, em, ep = _nbr_lines(e, j)
             for i in range(nx):
                 ej[i] = rj[i] - fm * ymj[i] * em[i] - fp * ypj[i] * ep[i]
             _band_solve(W[j], Lm[j], piv[j], nx, b, ej, ubw[j])

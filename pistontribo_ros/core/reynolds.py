@@ -121,9 +121,7 @@ The EIN linear system is solved by a multigrid with
 semi-coarsening in y (coarse line J = fine line 2J, linear interpolation, Galerkin coarse
 operators, fixed nodes excluded from interpolation) and zebra x-line Gauss-Seidel smoothing
 with banded LU (partial pivoting) per line - the exact solver of the strong axial coupling of
-the piston grid (dx << dy).  As a solver (rigid Newton systems) its cycle sweeps the fine level
-once before and once after the coarse correction and each coarse level twice before it; as the
-GMRES preconditioner it is the symmetric V(1,1) cycle (``_Multigrid._cycle``).  Floating offsets enter a bordered Newton system: with rigid
+the piston grid (dx << dy).  Floating offsets enter a bordered Newton system: with rigid
 surfaces by its Schur complement (one extra multigrid solve per region); elastic, as extra
 unknowns of the one GMRES solve (``_Border``: block-LU preconditioner with the V-cycle, one
 fine x-line sweep per region to set it up) - a Schur complement there costs one GMRES solve per
@@ -1954,8 +1952,8 @@ class _Multigrid:
         """vcycle, or (``symmetric`` False: the multigrid solve's own iteration, ``solve``) the
         fine level sweeping (0, 1) before and after the coarse correction, each coarse level
         twice before and not after it, so that every cycle ends on colour 1.  The same work as
-        the symmetric cycle, at 0.3-0.5 times its convergence factor on the warm rigid bench
-        solves: 0.052 / 0.084 / 0.075 / 0.054 against 0.125 / 0.182 / 0.192 / 0.197 at
+        the symmetric cycle, at a third to a quarter of its convergence factor on the warm rigid
+        bench solves: 0.052 / 0.084 / 0.075 / 0.054 against 0.125 / 0.182 / 0.192 / 0.197 at
         225x23 / 450x45 / 900x90 / 1800x180 (5 cycles from the first Newton system,
         /tmp/s27/mgvar2.py), so that the first Newton system of the 1800x180 one meets its
         1e-4 in 3 cycles instead of 4.  Not as the elastic GMRES preconditioner: the default

@@ -1943,22 +1943,6 @@ class _Multigrid:
             k(L.W, L.Lm, L.piv, L.ubw, L.Bm, L.Bp, self.b, rhs, e, c)
 
     def vcycle(self, l, rhs, e):
-        """One symmetric V(1,1) cycle on level l from e: a zebra sweep (colours 0, 1) before
-        the coarse correction and one in the reverse order (1, 0) after it, on every level.
-        The preconditioner of the elastic GMRES solves (_fgmres, _Border)."""
-        self._cycle(l, rhs, e, True)
-
-    def _cycle(self, l, rhs, e, symmetric):
-        """vcycle, or (``symmetric`` False: the multigrid solve's own iteration, ``solve``) the
-        fine level sweeping (0, 1) before and after the coarse correction, each coarse level
-        twice before and not after it, so that every cycle ends on colour 1.  The same work as
-        the symmetric cycle, at a third to a quarter of its convergence factor on the warm rigid
-        bench solves: 0.052 / 0.084 / 0.075 / 0.054 against 0.125 / 0.182 / 0.192 / 0.197 at
-        225x23 / 450x45 / 900x90 / 1800x180 (5 cycles from the first Newton system,
-        /tmp/s27/mgvar2.py), so that the first Newton system of the 1800x180 one meets its
-        1e-4 in 3 cycles instead of 4.  Not as the elastic GMRES preconditioner: the default
-        run's first ring-pack lead-in solve then took 87 Newton iterations instead of 25
-        (test_floating_outer)."""
         if l == 0 and self.coarse_stale:
             self._build_coarse()
         L = self.levels[l]
@@ -1966,18 +1950,14 @@ class _Multigrid:
             for _ in range(2 if L.ny <= 3 else 6):
                 self._smooth(L, rhs, e)
             return
-        for _ in range(1 if symmetric or l == 0 else 2):
-            self._smooth(L, rhs, e, (0, 1))
+        self._smooth(L, rhs, e, (0, 1))
         self.residual(L, rhs, e, L.res, 0)  # (the last half sweep solved the lines of colour 1)
         Lc = self.levels[l + 1]
         (_restrict if L.par else _restrict_s)(L.res, L.mask, Lc.rhs)
         Lc.e[...] = 0.0
-        self._cycle(l + 1, Lc.rhs, Lc.e, symmetric)
+        self.vcycle(l + 1, Lc.rhs, Lc.e)
         (_prolong_add if L.par else _prolong_add_s)(Lc.e, L.mask, e)
-        if symmetric:
-            self._smooth(L, rhs, e, (1, 0))
-        elif l == 0:
-            self._smooth(L, rhs, e, (0, 1))
+        self._smooth(L, rhs, e, (1, 0))
 
     def solve(self, rhs, e, rtol, max_cycles, ref=None):
         """Cycles until ||rhs - A e||_inf <= rtol * ref (default ref = ||rhs||_inf); returns
@@ -1998,11 +1978,12 @@ class _Multigrid:
         if rn <= rtol * r0:
             return 0, rn / r0
         ratio = 1.0
-        # the cycle ends with a half sweep of colour 1 (_cycle): the residual is nonzero on the
-        # lines of colour 0 only
+        # the cycle ends with a half sweep of colour 0 (post-smoothing), or of colour 1 on a
+        # single level (smoothing alone): the residual is nonzero on the other colour's lines
+        nz = 1 if len(self.levels) > 1 else 0
         for c in range(1, max_cycles + 1):
-            self._cycle(0, rhs, e, False)
-            self.residual(L, rhs, e, L.res, 0)
+            self.vcycle(0, rhs, e)
+            self.residual(L, rhs, e, L.res, nz)
             ratio = max_abs(L.res) / r0
             if ratio <= rtol:
                 return c, ratio

@@ -38,6 +38,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import pistontribo_ros.core.contact as contact  # noqa: E402
 import pistontribo_ros.core.reynolds as reynolds  # noqa: E402
+from pistontribo_ros.core.alloc import keep_freed_arrays  # noqa: E402
 from pistontribo_ros.core.config import load_config  # noqa: E402
 from pistontribo_ros.core.cosim import CoupledStepper, SideSolver, warm_up  # noqa: E402
 
@@ -150,6 +151,7 @@ def main(argv=None):
     if args.trials < 0:
         ap.error("--trials: must be >= 0")
     cfg = load_config(args.config)
+    keep_freed_arrays()  # (as the lubrication node's process)
     print(f"# pistontribo_ros ring-pack bench: {args.side} side, mesh {mesh[0]}x{mesh[1]}, start "
           f"{args.start_deg:g} deg, step {args.step_deg:g} deg, {'cold' if args.cold else 'from the warm-up state'}; "
           f"{os.cpu_count()} cores, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}, "

@@ -244,9 +244,17 @@ def main(argv=None):
     lub_iso = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=False, compressible=False)
     lub_ehl = Lubricant(9.9e-3, 792.8, 0.6, piezoviscous=True, compressible=True)
     Ep = ElasticParams().reduced_modulus_Pa
+    # the allocator as the lubrication node sets it for its solves (core.alloc; absent in
+    # revisions before it, which bench/ab.py may run)
+    try:
+        from pistontribo_ros.core.alloc import keep_freed_arrays
+    except ImportError:
+        kept = "not set (no core.alloc)"
+    else:
+        kept = "freed arrays kept (core.alloc)" if keep_freed_arrays() else "glibc defaults (mallopt refused)"
     print(f"# pistontribo_ros lubrication bench, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.2f} at start; median of {args.repeats} warm-started solves; tol {args.tol:g}, "
-          f"residual_tol {args.tol if args.residual_tol is None else args.residual_tol:g}")
+          f"residual_tol {args.tol if args.residual_tol is None else args.residual_tol:g}; allocator: {kept}")
     rows = {}
     for kind in (args.kind or ("rigid", "elastic")):
         print(f"\n## {kind} ({'iso-viscous' if kind == 'rigid' else 'piezo-viscous + compressible, E=%.3g Pa' % Ep})")

@@ -42,6 +42,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, String
 
 from .. import __version__, layouts
+from ..core.alloc import keep_freed_arrays
 from ..core.errors import PistonTriboError, SolveInterrupted
 from . import _msgs as M
 from ._common import config_from_node, declare_core_params
@@ -288,6 +289,7 @@ class LubricationNode(Node):
 
 
 def main(args=None):
+    keep_freed_arrays()  # (the side solves' field-sized arrays reused without page faults)
     rclpy.init(args=args)
     node = None
     rc = 0

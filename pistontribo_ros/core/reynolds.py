@@ -860,14 +860,8 @@ def _plain_pair_solve(ym, yp, rhs, e, j1, j2, D, U32, L32):
              - Lb[i, 3] * b4 - Lb[i, 2] * b3 - Lb[i, 1] * b2) - Lb[i, 0] * b1
         e1[i] = s
         e2[i] = t
-        a4 = a3
-        a3 = a2
-        a2 = a1
-        a1 = s
-        b4 = b3
-        b3 = b2
-        b2 = b1
-        b1 = t
+        a4, a3, a2, a1 = a3, a2, a1, s
+        b4, b3, b2, b1 = b3, b2, b1, t
     a1 = a2 = a3 = a4 = 0.0
     b1 = b2 = b3 = b4 = 0.0
     for i in range(nx - 1, -1, -1):
@@ -875,14 +869,8 @@ def _plain_pair_solve(ym, yp, rhs, e, j1, j2, D, U32, L32):
         t = (e2[i] * Db[i] - Ub[i, 3] * b4 - Ub[i, 2] * b3 - Ub[i, 1] * b2) - Ub[i, 0] * b1
         e1[i] = s
         e2[i] = t
-        a4 = a3
-        a3 = a2
-        a2 = a1
-        a1 = s
-        b4 = b3
-        b3 = b2
-        b2 = b1
-        b1 = t
+        a4, a3, a2, a1 = a3, a2, a1, s
+        b4, b3, b2, b1 = b3, b2, b1, t
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})

@@ -1412,8 +1412,9 @@ def _bs_pair(a1, d1, c1, q1, f1, z1, a2, d2, c2, q2, f2, z2):
     right-hand side q (d and q are overwritten): elimination from the last node (upstream) to
     the first, back-substitution from the first (downstream) with z = max(z, 0) on the free
     nodes f.  The eliminated diagonal is kept as its inverse (d is overwritten by it), so the
-    back-substitution's chain of dependent operations has no division: 1.54 -> 0.94 ms for 90
-    lines of 1800 nodes on 2 threads, the same numbers to 3e-16 (/tmp/s25/bs.py)."""
+    back-substitution's chain of dependent operations has no division (one line at a time
+    then: 1.54 -> 0.94 ms for 90 lines of 1800 nodes on 2 threads, the same numbers to 3e-16,
+    /tmp/s25/bs.py)."""
     n = d1.shape[0]
     dn1 = d1[n - 1]
     dn2 = d2[n - 1]
@@ -3395,10 +3396,11 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
         # Elastic, once only the pressure change is outstanding (eq. 24: residual test met; no
         # floating region) after a step of at most _CHORD_PCHANGE, on the same active set and
         # EIN near field: a chord step with the last iteration's Newton operator and factors.
+        same_set = fixed_prev is not None and np.array_equal(fixed, fixed_prev)
         chord = (_CHORD_PCHANGE > 0.0 and not rigid and op is not None and not regions
                  and res_norm <= rtol_res and pchange <= _CHORD_PCHANGE and not coarse_stale
-                 and fixed_prev is not None and np.array_equal(fixed, fixed_prev) and np.array_equal(K, op.K))
-        if not chord and not (linear and fixed_prev is not None and np.array_equal(fixed, fixed_prev)):
+                 and same_set and np.array_equal(K, op.K))
+        if not chord and not (linear and same_set):
             if linear and fixed_prev is not None:
                 # (the unmasked rows of a linear problem are those of the last copy: only the rows
                 # next to the nodes whose state changed are written again, 0.03 % of the nodes in

@@ -667,6 +667,25 @@ def test_tridiagonal_multigrid_kernels_equal_their_generic_twins(serial):
     np.testing.assert_allclose(r_tri, r_gen, rtol=1e-13, atol=1e-13)
 
 
+@pytest.mark.parametrize("u", [0.8, -0.8, 0.0])
+def test_unrolled_upwind_line_equals_the_couette_weights_stencil(u):
+    # _residual and _source take each line's upwind d/dx from _upwind_line, the Jacobian
+    # kernels from _couette_weights node by node: the same stencils, summed in the same order
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(4)
+    for nx in (3, 4, 5, 17):
+        g = rng.standard_normal(nx)
+        c = np.full(nx, np.nan)
+        R._upwind_line(g, u, 1e-3, c)
+        ms, ws = np.empty(3, dtype=np.int64), np.empty(3)
+        for i in range(1, nx - 1):
+            nm = R._couette_weights(i, nx, u, 1e-3, ms, ws)
+            ref = 0.0
+            for q in range(nm):
+                ref += ws[q] * g[ms[q]]
+            assert c[i] == ref, (nx, i)
+
+
 @pytest.mark.parametrize("b", [1, 3])
 @pytest.mark.parametrize("serial", [False, True])
 def test_masked_update_after_an_active_set_change_equals_a_fresh_masked_copy(b, serial):

@@ -27,7 +27,7 @@ setup(
     ],
     package_data={package_name: ["data/*"]},
     include_package_data=True,
-    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap", "matplotlib", "threadpoolctl"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "ducc0", "pyyaml", "rosbags", "mcap", "matplotlib", "threadpoolctl"],
     zip_safe=True,
     maintainer="pistontribo_ros maintainers",
     maintainer_email="maintainers@users.noreply.pistontriboros.example",

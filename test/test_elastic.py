@@ -42,6 +42,35 @@ def test_single_precision_product_matches_double(shape):
     assert 0.0 < err <= 2e-6  # (0 < : the single path does run in single precision)
 
 
+@pytest.mark.parametrize("shape", [(7, 5), (33, 4), (12, 1), (1, 6), (240, 24)])
+def test_ducc0_and_scipy_transforms_give_the_same_deflection(monkeypatch, shape):
+    # ducc0's transforms into kept buffers (when installed) and scipy.fft's (the fallback) are two
+    # evaluations of the same convolution: double precision agrees to FFT round-off (bound 1e-13
+    # of max |w|, ~50 ulp through four transforms), single to float32 round-off (2e-6), each
+    # call twice (the kept buffers carry nothing over)
+    pytest.importorskip("ducc0")
+    from pistontribo_ros.core import elastic as elastic_mod
+    rng = np.random.default_rng(7)
+    nx, ny = shape
+    el = ElasticInfluence(nx, ny, 18e-6, 0.83e-3, E)
+    fields = [(rng.random((ny, nx)) - 0.3) * 1e7 for _ in range(2)]
+    got = {}
+    for backend in ("ducc0", "scipy"):
+        if backend == "scipy":
+            monkeypatch.setattr(elastic_mod, "_ducc_fft", None)
+        else:
+            assert elastic_mod._ducc_fft is not None
+        for single in (False, True):
+            for k, p_t in enumerate(fields):
+                w = np.empty((ny, nx))
+                el._deflect_t(p_t, w, single=single)
+                got[backend, single, k] = w
+    for single, bound in ((False, 1e-13), (True, 2e-6)):
+        for k in range(2):
+            a, b = got["ducc0", single, k], got["scipy", single, k]
+            assert np.max(np.abs(a - b)) <= bound * np.max(np.abs(b))
+
+
 def test_coarse_x_deflection_is_second_order_where_smooth_and_bounded_at_an_edge():
     # _deflect_coarse_t (the two-level preconditioner's product in the Reynolds solver): forces
     # lumped by linear weights onto every c-th node, deflected on that grid, interpolated back.

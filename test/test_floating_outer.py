@@ -103,9 +103,17 @@ _LEAD_IN_0 = PistonState(time_s=-2.2222222222222088e-4, crank_angle_rad=-1.46607
                          gas_pressure_Pa=200347.48221476554)
 
 
-def _solve_lead_in_0(captured):
-    """Solve _LEAD_IN_0 on the minor side: (config, the solve's keyword arguments, its result)."""
-    cfg = Config()
+# Newton-iteration cap of the ablation solves below (GMRES of a single iteration): they take
+# 89-106 Newton iterations, a count that moves with the round-off of the deflection's transforms
+# (scipy.fft's 94, ducc0's 106 for the first test's forced run), so they get room above the
+# default cap of 100
+_ABLATION_CAP = 200
+
+
+def _solve_lead_in_0(captured, cap=None):
+    """Solve _LEAD_IN_0 on the minor side: (config, the solve's keyword arguments, its result);
+    ``cap``: the solver's iteration cap instead of the default's."""
+    cfg = Config() if cap is None else Config().replace(**{"solver.max_iterations": cap})
     SideSolver(cfg, "minor", _MESH).contact.solve(_LEAD_IN_0)
     _args, kw, res = captured[-1]
     return cfg, kw, res
@@ -115,25 +123,31 @@ def _load_errors(res, kw):
     return [abs(ld - reg.target_load_N) / reg.target_load_N for ld, reg in zip(res.region_loads_N, kw["floating"])]
 
 
-@pytest.mark.parametrize("forcing", [0.0, reynolds._OFFSET_OUTER_FORCING])
-def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_need(captured, monkeypatch, forcing):
+def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_need(captured, monkeypatch):
     # Both rings' loads are far off (oil-control ring 121 N against 239 N, compression ring
     # 36 N against 45 N) when the fallback starts, and the compression ring's load is nearly
-    # flat in its offset (46-77 N from 20 to 80 um): with the pressure converged to tol before
-    # each outer step (5-12 Newton iterations), 5 outer steps fit under the cap and the solve
-    # ends at a load error of 0.48; converged to a tenth of the load error, it converges.
+    # flat in its offset (46-77 N from 20 to 80 um).  With the pressure converged to tol before
+    # each outer step (5-12 Newton iterations) the outer steps cost about twice the linear work
+    # of steps converged to a tenth of the load error (_OFFSET_OUTER_FORCING): cap 200, ducc0's
+    # transforms, 110 Newton / 443 GMRES iterations against 106 / 211 (scipy.fft's: 116 / 472
+    # against 94 / 188); under the default cap of 100 the first always fails (5 outer steps,
+    # load error 0.48 when measured with scipy.fft).
     # (GMRES solves of a single iteration, as before _GM_MIN_ITER: with two at least, the
     # bordered Newton converges this state before the fallback - the next test.)
-    monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", forcing)
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", 1)
-    cfg, kw, res = _solve_lead_in_0(captured)
-    if forcing == 0.0:
-        assert not res.success and res.nit == cfg.solver.max_iterations
-        assert max(_load_errors(res, kw)) > 0.1
-        return
-    assert res.success, res.message
-    assert reynolds._OFFSET_OUTER_AFTER < res.nit < cfg.solver.max_iterations
-    assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
+    runs = {}
+    for forcing in (0.0, reynolds._OFFSET_OUTER_FORCING):
+        monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", forcing)
+        runs[forcing] = _solve_lead_in_0(captured, cap=_ABLATION_CAP)
+    for cfg, kw, res in runs.values():
+        assert res.success, res.message
+        assert reynolds._OFFSET_OUTER_AFTER < res.nit < _ABLATION_CAP
+        assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
+    full, forced = runs[0.0][2], runs[reynolds._OFFSET_OUTER_FORCING][2]
+    assert forced.nit_linear <= 0.6 * full.nit_linear, (forced.nit_linear, full.nit_linear)
+    monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", 0.0)
+    cfg, kw, res = _solve_lead_in_0(captured)  # (the default cap)
+    assert not res.success and res.nit == cfg.solver.max_iterations
 
 
 @pytest.mark.parametrize("min_iter", [1, reynolds._GM_MIN_ITER])
@@ -141,10 +155,10 @@ def test_two_gmres_iterations_at_least_converge_the_bordered_newton_before_the_f
                                                                                         min_iter):
     # The same lead-in state: GMRES solves stopped after one iteration (a scaled preconditioned
     # residual, which met the relative residual test while it missed the offsets' coupling)
-    # kept the loads off until the fallback (89 Newton iterations); with two at least, the
-    # bordered Newton converges it in 25.
+    # kept the loads off until the fallback (89-106 Newton iterations, hence _ABLATION_CAP); with
+    # two at least, the bordered Newton converges it in 25.
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", min_iter)
-    cfg, kw, res = _solve_lead_in_0(captured)
+    cfg, kw, res = _solve_lead_in_0(captured, cap=_ABLATION_CAP if min_iter == 1 else None)
     assert res.success, res.message
     assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
     if min_iter == 1:

@@ -17,8 +17,9 @@ by ``X ln|X|``, which cancels in the four-corner sum).  Positive w opens the gap
 are pushed apart by positive pressure).
 
 :class:`ElasticInfluence` builds the kernel once for a grid and evaluates the deflection by a
-zero-padded *linear* (not circular) convolution with ``scipy.fft.rfft2`` (the kernel's FFT is
-kept; ``workers`` threads).  :func:`deflection_direct` is the O(N^2) direct summation used as
+zero-padded *linear* (not circular) convolution by FFT (the kernel's spectrum is kept;
+``workers`` threads): ducc0's transforms when it is installed (a requirement), else
+``scipy.fft``'s, the same numbers to round-off.  :func:`deflection_direct` is the O(N^2) direct summation used as
 reference in tests and in the naive bench solver.
 """
 
@@ -32,6 +33,11 @@ import scipy.fft as sfft
 from numba import njit, prange
 
 from .errors import SolverInputError
+
+try:  # ducc0's transforms (pocketfft's successor, same author): into kept buffers, 1.5-2x faster here
+    import ducc0.fft as _ducc_fft
+except ImportError:  # (scipy.fft: the same deflection to round-off)
+    _ducc_fft = None
 
 __all__ = ["ElasticInfluence", "patch_kernel", "deflection_direct"]
 
@@ -113,6 +119,9 @@ class ElasticInfluence:
         # is real (imaginary part 2e-15 of the real one at 1800x180): the single-precision
         # product of _deflect_t multiplies by its real part alone.
         self._kf32_t = self._kf_t.real.astype(np.float32)
+        # (ducc0: both inverse transforms unnormalised, their 1 / (sx sy) folded into the spectrum)
+        scale = 1.0 / (self._sx * self._sy)
+        self._kfs_t, self._kfs32_t = self._kf_t * scale, (self._kf_t.real * scale).astype(np.float32)
         self._coarse_x = {}  # c -> the influence of the grid c times coarser along x
 
     @classmethod
@@ -185,6 +194,8 @@ class ElasticInfluence:
         if self.rigid:
             out_t[...] = 0.0
             return out_t
+        if _ducc_fft is not None:
+            return self._deflect_ducc_t(p_t, out_t, single)
         # rows beyond ny of the padded pressure are zero: real transform along x on the ny
         # rows only, then along y over a buffer whose rows beyond ny are zero; the inverse
         # keeps only ny rows.  The y padding is written into a kept buffer: scipy.fft's own
@@ -206,6 +217,31 @@ class ElasticInfluence:
         out_t[...] = w[:, : self.nx]
         return out_t
 
+    def _deflect_ducc_t(self, p_t, out_t, single):
+        """_deflect_t by ducc0's transforms, each into a buffer kept per thread and precision: the
+        padded pressure (zero beyond nx, only its first nx columns written), its x spectrum (rows
+        beyond ny zero, never written), the 2-D spectrum (transformed in place) and the padded
+        deflection.  1800x180 on 2 threads: 5-7 ms against 10-11 ms (double), 3.4-4.5 ms against
+        4.5-7.5 ms (single) by scipy.fft, which allocates each result (/tmp/s28/fftlib.py)."""
+        name = "ducc32" if single else "ducc"
+        bufs = getattr(self._tls, name, None)
+        if bufs is None:
+            rt, ct = (np.float32, np.complex64) if single else (float, complex)
+            sxh = self._sx // 2 + 1
+            bufs = (np.zeros((self.ny, self._sx), rt), np.zeros((self._sy, sxh), ct),
+                    np.empty((self._sy, sxh), ct), np.empty((self.ny, self._sx), rt))
+            setattr(self._tls, name, bufs)
+        pad, spec_x, spec, w = bufs
+        ny, nx, wk = self.ny, self.nx, self.workers
+        pad[:, :nx] = p_t
+        _ducc_fft.r2c(pad, axes=(1,), out=spec_x[:ny], nthreads=wk)
+        _ducc_fft.c2c(spec_x, axes=(0,), forward=True, out=spec, nthreads=wk)
+        spec *= self._kfs32_t if single else self._kfs_t
+        _ducc_fft.c2c(spec, axes=(0,), forward=False, out=spec, nthreads=wk)
+        _ducc_fft.c2r(spec[:ny], axes=(1,), lastsize=self._sx, forward=False, out=w, nthreads=wk,
+                      allow_overwriting_input=True)
+        out_t[...] = w[:, :nx]
+        return out_t
 
     def _deflect_coarse_t(self, p_t, out_t, c):
         """Approximate deflection in the solver's layout (``p_t``, ``out_t``: (ny, nx)) on a grid

@@ -1302,7 +1302,10 @@ def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     p = rng.uniform(0.0, 1e6, (ny, nx))
     A = rng.uniform(0.5, 2.0, (ny, nx)) * 1e-12
     dln = rng.uniform(0.0, 2e-8, (ny, nx))
-    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, dln), par=not serial)
+    # (the double-precision product: GMRES is solved to 1e-10 here; the solver's single-precision
+    # bands and deflection bound what it can reach at ~1e-7)
+    op = R._NewtonOperator(mg, el, K, r, rho, u, dx, dy, dtinv, L0.mask, (p, h, A, dln), par=not serial,
+                           single=False)
     border = None
     if nreg:
         cols = [rng.standard_normal((ny, nx)) * (~fixed) * 1e3 for _ in range(nreg)]
@@ -1346,19 +1349,22 @@ def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     np.testing.assert_allclose(x.ravel(), ref[:n], rtol=1e-6, atol=1e-8 * np.abs(x).max())
 
 
-@pytest.mark.parametrize("serial, u", [(False, -3.0), (True, -3.0), (False, 3.0)])
-def test_newton_operator_product_is_the_composition_of_its_kernels(serial, u):
+@pytest.mark.parametrize("serial, u, single", [(False, -3.0, True), (True, -3.0, True), (False, 3.0, True),
+                                               (False, -3.0, False)])
+def test_newton_operator_product_is_the_composition_of_its_kernels(serial, u, single):
     # _NewtonOperator applies two banded operators built once per Newton iteration
     # (_newton_bands): J v = G v + W w(v).  The same product, to rounding, as the separate
     # kernels: the masked EIN rows, the film derivative of the deflection beyond the near field
-    # and the conductance change (the same single-precision deflection as in the solver)
+    # and the conductance change (the same deflection as in the operator).  ``single`` (the
+    # solver's GMRES products): the bands are float32 as well as the deflection
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(12)
     nx, ny, r, dtinv = 97, 7, 2, 5e3
     el = ElasticInfluence(nx, ny, 2e-5, 4e-4, 1e11, workers=1)
     K = el.near_field(r)
     rho = rng.uniform(800.0, 900.0, (ny, nx))
-    mg, op, fixed = _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=not serial, single=True)
+    mg, op, fixed = _coarse_case(rng, nx, ny, el, K, r, u, dtinv, rho, par=not serial, single=single)
+    assert op.G0.dtype == (np.float32 if single else np.float64)
     L0 = mg.fine
     # (zero on the fixed nodes, as GMRES's vectors are: the masked EIN rows do not couple to
     # them, while the near field subtracted in G reaches them where |offset| <= 2 only)
@@ -1367,14 +1373,17 @@ def test_newton_operator_product_is_the_composition_of_its_kernels(serial, u):
     op(v, got)
     Jv, w, near, dh, pois = (np.zeros((ny, nx)) for _ in range(5))
     mg.residual(L0, np.zeros((ny, nx)), v, Jv)
-    el._deflect_t(v, w, single=True)
+    el._deflect_t(v, w, single=single)
     R._apply_dcoef(op.p, op.A, op.A3h * w + op.cA * v, el.dx_m, el.dy_m, L0.mask, pois)
     R._line_conv(v, K, r, near)
     R._apply_dh(w - near, rho, u, el.dx_m, dtinv, L0.mask, dh)
     ref = dh - Jv
     ref += pois
-    # rounding of sums whose terms are up to ~1e3 x larger than the result's smallest rows
-    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    # rounding of sums whose terms are up to ~1e3 x larger than the result's smallest rows; with
+    # float32 bands, their coefficients' rounding (6e-8) on those terms
+    # (measured: 2.6e-8 and 3.1e-8 single, 2.6e-16 double)
+    err = np.abs(got - ref).max() / np.abs(ref).max()
+    assert err <= (3e-7 if single else 1e-12)
     np.testing.assert_array_equal(got[fixed], v[fixed])  # identity rows
     assert np.abs(dh).max() > 0 and np.abs(pois).max() > 0
 

@@ -1654,68 +1654,74 @@ def _newton_bands(B0, ym, yp, b, K, r, rho, u, dx, dy, dtinv, mask, p, A3h, cA, 
     for j in prange(ny):
         ms = np.empty(3, dtype=np.int64)
         ws = np.empty(3)
+        g = np.empty(5)  # (the row in double precision, stored once: the bands may be float32)
+        wrow = np.empty(5)
         B0j = B0[j]; G0j = G0[j]; W0j = W0[j]; rj = rho[j]; pj = p[j]; Aj = A[j]
         for i in range(nx):
-            g = G0j[i]
-            wrow = W0j[i]
             bi = B0j[i]
             g[0] = bi[b - 2]; g[1] = bi[b - 1]; g[2] = bi[b]; g[3] = bi[b + 1]; g[4] = bi[b + 2]
             wrow[0] = 0.0; wrow[1] = 0.0; wrow[2] = 0.0; wrow[3] = 0.0; wrow[4] = 0.0
-            Gm[j, i] = ym[j, i]
-            Gp[j, i] = yp[j, i]
-            Wm[j, i] = 0.0
-            Wp[j, i] = 0.0
-            if mask[j, i] == 0.0 or i == 0 or i == nx - 1 or j == 0 or j == ny - 1:
-                continue
-            if i >= 2 and i <= nx - 3:
-                r0 = rj[i + d0]
-                r1 = rj[i + d1]
-                r2 = rj[i + d2]
-                wrow[d0 + 2] += u * r0 * wsi[0]
-                wrow[d1 + 2] += u * r1 * wsi[1]
-                wrow[d2 + 2] += u * r2 * wsi[2]
-                for k in range(5):
-                    g[k] -= T[0, k] * r0 + T[1, k] * r1 + T[2, k] * r2
-                nm = 0
-            else:
-                nm = _couette_weights(i, nx, u, dx, ms, ws)
-            for q in range(nm):
-                d = ms[q] - i
-                cr = u * ws[q] * rj[ms[q]]
-                wrow[d + 2] += cr
-                lo = max(-2, d - r, -i)
-                hi = min(2, d + r, nx - 1 - i)
-                for off in range(lo, hi + 1):
-                    g[off + 2] -= cr * K[off - d + r]
-            if dtinv != 0.0:
-                cr = dtinv * rj[i]
-                wrow[2] += cr
-                for t in range(max(-2, -r, -i), min(2, r, nx - 1 - i) + 1):
-                    g[t + 2] -= cr * K[t + r]
-            pc = pj[i]
-            gE = (pj[i + 1] - pc) * idx2
-            gW = (pc - pj[i - 1]) * idx2
-            gN = (p[j + 1, i] - pc) * idy2
-            gS = (pc - p[j - 1, i]) * idy2
-            lE, rE = _harm_weights(Aj[i], Aj[i + 1])
-            lW, rW = _harm_weights(Aj[i - 1], Aj[i])
-            lN, rN = _harm_weights(Aj[i], A[j + 1, i])
-            lS, rS = _harm_weights(A[j - 1, i], Aj[i])
-            sc = -(gE * lE - gW * rW + gN * lN - gS * rS)
-            se = -gE * rE
-            sw = gW * lW
-            sn = -gN * rN
-            ss = gS * lS
-            g[2] += sc * cA[j, i]
-            g[3] += se * cA[j, i + 1]
-            g[1] += sw * cA[j, i - 1]
-            Gp[j, i] += sn * cA[j + 1, i]
-            Gm[j, i] += ss * cA[j - 1, i]
-            wrow[2] += sc * A3h[j, i]
-            wrow[3] += se * A3h[j, i + 1]
-            wrow[1] += sw * A3h[j, i - 1]
-            Wp[j, i] = sn * A3h[j + 1, i]
-            Wm[j, i] = ss * A3h[j - 1, i]
+            gm = ym[j, i]
+            gp = yp[j, i]
+            wm = 0.0
+            wp = 0.0
+            if not (mask[j, i] == 0.0 or i == 0 or i == nx - 1 or j == 0 or j == ny - 1):
+                if i >= 2 and i <= nx - 3:
+                    r0 = rj[i + d0]
+                    r1 = rj[i + d1]
+                    r2 = rj[i + d2]
+                    wrow[d0 + 2] += u * r0 * wsi[0]
+                    wrow[d1 + 2] += u * r1 * wsi[1]
+                    wrow[d2 + 2] += u * r2 * wsi[2]
+                    for k in range(5):
+                        g[k] -= T[0, k] * r0 + T[1, k] * r1 + T[2, k] * r2
+                    nm = 0
+                else:
+                    nm = _couette_weights(i, nx, u, dx, ms, ws)
+                for q in range(nm):
+                    d = ms[q] - i
+                    cr = u * ws[q] * rj[ms[q]]
+                    wrow[d + 2] += cr
+                    lo = max(-2, d - r, -i)
+                    hi = min(2, d + r, nx - 1 - i)
+                    for off in range(lo, hi + 1):
+                        g[off + 2] -= cr * K[off - d + r]
+                if dtinv != 0.0:
+                    cr = dtinv * rj[i]
+                    wrow[2] += cr
+                    for t in range(max(-2, -r, -i), min(2, r, nx - 1 - i) + 1):
+                        g[t + 2] -= cr * K[t + r]
+                pc = pj[i]
+                gE = (pj[i + 1] - pc) * idx2
+                gW = (pc - pj[i - 1]) * idx2
+                gN = (p[j + 1, i] - pc) * idy2
+                gS = (pc - p[j - 1, i]) * idy2
+                lE, rE = _harm_weights(Aj[i], Aj[i + 1])
+                lW, rW = _harm_weights(Aj[i - 1], Aj[i])
+                lN, rN = _harm_weights(Aj[i], A[j + 1, i])
+                lS, rS = _harm_weights(A[j - 1, i], Aj[i])
+                sc = -(gE * lE - gW * rW + gN * lN - gS * rS)
+                se = -gE * rE
+                sw = gW * lW
+                sn = -gN * rN
+                ss = gS * lS
+                g[2] += sc * cA[j, i]
+                g[3] += se * cA[j, i + 1]
+                g[1] += sw * cA[j, i - 1]
+                gp += sn * cA[j + 1, i]
+                gm += ss * cA[j - 1, i]
+                wrow[2] += sc * A3h[j, i]
+                wrow[3] += se * A3h[j, i + 1]
+                wrow[1] += sw * A3h[j, i - 1]
+                wp = sn * A3h[j + 1, i]
+                wm = ss * A3h[j - 1, i]
+            for k in range(5):
+                G0j[i, k] = g[k]
+                W0j[i, k] = wrow[k]
+            Gm[j, i] = gm
+            Gp[j, i] = gp
+            Wm[j, i] = wm
+            Wp[j, i] = wp
 
 
 @njit(cache=True, parallel=True)
@@ -2005,9 +2011,9 @@ class _NewtonOperator:
     ``single``: the deflection w(v) by single-precision transforms (4e-7 of max |w| off, see
     ElasticInfluence._deflect_t), which GMRES's relative residual of 3e-2 (_GM_RTOL) does not
     see: one bench-like 1800x180 solve takes 2 of them per GMRES iteration, 13.7 -> 8.1 ms each
-    (warm bench solves 2.9-3.1 s -> 2.7 s, the same Newton and GMRES counts).  It bounds what
-    GMRES can reach at ~1e-6 relative residual; tests of the preconditioner's algebra to 1e-9
-    take the double-precision product."""
+    (warm bench solves 2.9-3.1 s -> 2.7 s, the same Newton and GMRES counts), and the bands G, W
+    in float32 (see __init__).  It bounds what GMRES can reach at ~1e-7 relative residual; tests
+    of the preconditioner's algebra to 1e-9 take the double-precision product."""
 
     def __init__(self, mg, elastic, K, r, rho, u, dx, dy, dtinv, mask, conductance, par=True, single=True,
                  terms=None, reuse=None):
@@ -2023,14 +2029,19 @@ class _NewtonOperator:
         L0 = mg.fine
         # ``reuse``: the operator of the previous Newton iteration, whose bands are taken over
         # (it is not used again): 36 MB fresh each iteration at 1800x180 cost their page faults
-        if reuse is not None and reuse.G0 is not None and reuse.G0.shape == (ny, nx, 5):
+        # ``single``: the bands in float32 too (each row summed in double and stored once), which
+        # cuts each product's memory traffic by 40 % (_newton_apply reads 14 coefficients a node:
+        # 1.86 -> 1.12 ms at 1800x180, interleaved, /tmp/s28/napply2.py)
+        bt = np.float32 if self.single else np.float64
+        if (reuse is not None and reuse.G0 is not None and reuse.G0.shape == (ny, nx, 5)
+                and reuse.G0.dtype == bt):
             self.G0, self.W0, self.Gm, self.Gp, self.Wm, self.Wp = (reuse.G0, reuse.W0, reuse.Gm, reuse.Gp,
                                                                     reuse.Wm, reuse.Wp)
             self.wv = reuse.wv
             reuse.G0 = reuse.W0 = None
         else:
-            self.G0, self.W0 = np.empty((ny, nx, 5)), np.empty((ny, nx, 5))
-            self.Gm, self.Gp, self.Wm, self.Wp = (np.empty((ny, nx)) for _ in range(4))
+            self.G0, self.W0 = np.empty((ny, nx, 5), bt), np.empty((ny, nx, 5), bt)
+            self.Gm, self.Gp, self.Wm, self.Wp = (np.empty((ny, nx), bt) for _ in range(4))
             self.wv = np.empty((ny, nx))
         (_newton_bands if par else _newton_bands_s)(L0.B0, L0.ym, L0.yp, mg.b, K, r, rho, u, dx, dy, dtinv, mask, p,
                                                     self.A3h, self.cA, A, self.G0, self.Gm, self.Gp, self.W0,

@@ -227,6 +227,13 @@ _GM_RTOL = 3e-2  # relative residual of the elastic GMRES solves (see solve_reyn
 # window in-process 1701 -> 1600 Newton iterations in 704 -> 720 side solves.  (450x45 and 900x90
 # bench solves: 2 more GMRES iterations, the same Newton counts; 3: ring-pack 47 / 145.)
 _GM_MIN_ITER = 2
+# Selective re-orthogonalisation of GMRES's classical Gram-Schmidt (_fgmres): a second pass
+# when the first left less than this fraction of the new vector's norm.  One pass loses
+# orthogonality of about eps / fraction (Giraud, Langou & Rozloznik 2005, on CGS); the solver's
+# GMRES solves stop at relative residuals of 3e-2 - 9e-2 with the new vectors keeping 0.1-0.5 of
+# their norm, where the second pass (two more products over the stack) changes nothing; the
+# tests' solves to 1e-10 take it near their end.
+_GM_REORTH = 1e-2
 _GM_LATE_RTOL = 0.09  # largest GMRES forcing term of the last Newton steps (see solve_reynolds)
 
 
@@ -2656,9 +2663,9 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
     flexible variant keeps each iteration's preconditioned vector, so the preconditioner may
     change between iterations).
     The Krylov basis and the preconditioned vectors live in two preallocated stacks, and each
-    new vector is orthogonalised by classical Gram-Schmidt done twice (CGS2: two pairs of
-    matrix-vector products over the stack instead of a Python loop of dot products and
-    updates that allocate).  Returns (iterations, final relative residual estimate |g_k| / |b|)."""
+    new vector is orthogonalised by classical Gram-Schmidt (a pair of matrix-vector products
+    over the stack instead of a Python loop of dot products and updates that allocate), done
+    again when the first pass removed all but _GM_REORTH of the vector (a selective CGS2).  Returns (iterations, final relative residual estimate |g_k| / |b|)."""
     ny, nx = b.shape
     n = ny * nx
     m = 0 if border is None else border.m
@@ -2696,12 +2703,16 @@ def _fgmres(mg, b, x, apply_J, rtol, maxit, border=None, coarse=None, make_coars
             border.apply(Z[k], V[k + 1], n)
         w = V[k + 1]
         Vk = V[: k + 1]
+        wn = float(np.linalg.norm(w))
         h = Vk @ w
         w -= h @ Vk
-        h2 = Vk @ w
-        w -= h2 @ Vk
-        H[: k + 1, k] = h + h2
         hn = float(np.linalg.norm(w))
+        if hn < _GM_REORTH * wn:
+            h2 = Vk @ w
+            w -= h2 @ Vk
+            h += h2
+            hn = float(np.linalg.norm(w))
+        H[: k + 1, k] = h
         H[k + 1, k] = hn
         for i in range(k):
             t = cs[i] * H[i, k] + sn[i] * H[i + 1, k]

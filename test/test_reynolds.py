@@ -1349,6 +1349,29 @@ def test_fgmres_solves_the_full_influence_newton_system(serial, nreg):
     np.testing.assert_allclose(x.ravel(), ref[:n], rtol=1e-6, atol=1e-8 * np.abs(x).max())
 
 
+@pytest.mark.parametrize("serial", [False, True])
+def test_symmetric_fine_smoothing_skips_only_a_repeated_half_sweep(serial):
+    # smooth_fine(symmetric=True) sweeps the colours 0, 1, 0: the symmetric pair's second sweep
+    # would start with colour 1 again, on colour-0 lines it has not changed - the same numbers.
+    # Bit for bit against the four half sweeps, on an elastic fine level (compact line factors)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(21)
+    nx, ny, r = 97, 9, 2
+    el = ElasticInfluence(nx, ny, 2e-5, 4e-4, 1e11, workers=1)
+    rho = rng.uniform(800.0, 900.0, (ny, nx))
+    mg, op, fixed = _coarse_case(rng, nx, ny, el, el.near_field(r), r, -3.0, 5e3, rho, par=not serial)
+    L0 = mg.fine
+    rhs = rng.standard_normal((ny, nx)) * ~fixed
+    got, ref = np.empty((ny, nx)), np.zeros((ny, nx))
+    mg.smooth_fine(rhs, got, symmetric=True)
+    mg._smooth(L0, rhs, ref, (0, 1))
+    mg._smooth(L0, rhs, ref, (1, 0))
+    np.testing.assert_array_equal(got, ref)
+    once = np.empty((ny, nx))
+    mg.smooth_fine(rhs, once)
+    assert not np.array_equal(once, got)  # (the second sweep does change the first's result)
+
+
 @pytest.mark.parametrize("serial, u, single", [(False, -3.0, True), (True, -3.0, True), (False, 3.0, True),
                                                (False, -3.0, False)])
 def test_newton_operator_product_is_the_composition_of_its_kernels(serial, u, single):

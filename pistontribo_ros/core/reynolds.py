@@ -1904,11 +1904,11 @@ class _Multigrid:
 
     def smooth_fine(self, rhs, e, symmetric=False):
         """e = one zebra x-line Gauss-Seidel sweep of the fine level, from e = 0 (``symmetric``:
-        followed by one in the reverse colour order)."""
+        followed by one in the reverse colour order, 1 then 0, whose first half sweep is left
+        out: a line's solve reads only rhs and its neighbour lines, so colour 1 solved again on
+        the same colour-0 lines gives the same numbers, bit for bit)."""
         e[...] = 0.0
-        self._smooth(self.levels[0], rhs, e, (0, 1))
-        if symmetric:
-            self._smooth(self.levels[0], rhs, e, (1, 0))
+        self._smooth(self.levels[0], rhs, e, (0, 1, 0) if symmetric else (0, 1))
 
     def residual_unmasked(self, rhs, e, out):
         """out = rhs - A e with the fine level's unmasked rows (B0u, ymu, ypu)."""

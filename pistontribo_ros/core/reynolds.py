@@ -1599,15 +1599,17 @@ def _line_conv(v, K, r, out):
 def _conductance_terms(rho, h, eta, drho, A, A3h, cA):
     """The node conductances A = rho h^3 / (12 eta) (0 where the viscosity overflowed: a closed
     node) and the coefficients of their change, dA = A3h w + cA v (_NewtonOperator): A3h =
-    3 A / h, cA = A drho / rho.  One pass instead of numpy's power, divisions and temporaries,
-    with numpy's roundings (the same bits): 18.0 -> 5.7 ms at 1800x180 (/tmp/s23/ct.py; the
-    film cubed as h*h*h, 1.4 ms, changed the last bits and the path of test_floating_outer's
-    fragile lead-in solves with one-iteration GMRES)."""
+    3 A / h, cA = A drho / rho.  One pass instead of numpy's power, divisions and temporaries:
+    18.0 -> 5.7 ms at 1800x180 (/tmp/s23/ct.py).  The film cubed by numba's integer power, as
+    _faces has it, not by ``** 3.0`` (a pow call a node): 4.3 -> 0.3 ms (/tmp/s28/ct.py), the
+    bench-like solves the same bit for bit (/tmp/s27/bits.py).  (In session 23 an ``h*h*h``
+    changed the last bits and the path of test_floating_outer's fragile lead-in solves with
+    one-iteration GMRES; that test has room above the cap since.)"""
     ny, nx = rho.shape
     for j in prange(ny):
         for i in range(nx):
             hh = h[j, i]
-            a = rho[j, i] * hh ** 3.0 / (12.0 * eta[j, i])  # (numpy's roundings, bit for bit)
+            a = rho[j, i] * hh ** 3 / (12.0 * eta[j, i])  # (as _faces: the same bits as its nodes')
             if not np.isfinite(a):
                 a = 0.0
             A[j, i] = a

@@ -233,14 +233,19 @@ class ElasticInfluence:
             setattr(self._tls, name, bufs)
         pad, spec_x, spec, w = bufs
         ny, nx, wk = self.ny, self.nx, self.workers
-        pad[:, :nx] = p_t
+        # (the copies and the product by numba on the transforms' threads: 0.40 -> 0.31 ms and
+        # 0.70 -> 0.57 / 0.39 -> 0.22 ms (double / single) at 1800x180 against numpy's one thread,
+        # /tmp/s28/mul.py; the single product the same bits, the double one within an ulp of
+        # numpy's, whose SIMD loop fuses its multiply-adds)
+        par = wk > 1
+        (_copy_rows if par else _copy_rows_s)(pad[:, :nx], p_t)
         _ducc_fft.r2c(pad, axes=(1,), out=spec_x[:ny], nthreads=wk)
         _ducc_fft.c2c(spec_x, axes=(0,), forward=True, out=spec, nthreads=wk)
-        spec *= self._kfs32_t if single else self._kfs_t
+        (_scale_rows if par else _scale_rows_s)(spec, self._kfs32_t if single else self._kfs_t)
         _ducc_fft.c2c(spec, axes=(0,), forward=False, out=spec, nthreads=wk)
         _ducc_fft.c2r(spec[:ny], axes=(1,), lastsize=self._sx, forward=False, out=w, nthreads=wk,
                       allow_overwriting_input=True)
-        out_t[...] = w[:, :nx]
+        (_copy_rows if par else _copy_rows_s)(out_t, w[:, :nx])
         return out_t
 
     def _deflect_coarse_t(self, p_t, out_t, c):
@@ -271,6 +276,28 @@ class ElasticInfluence:
         sub._deflect_t(pc, wc, single=True)
         _interp_x(wc, c, out_t)
         return out_t
+
+
+def _copy_rows_py(dst, src):
+    """dst[...] = src (2-D, the same shape; casts as numpy's assignment does)."""
+    for j in prange(src.shape[0]):
+        dj, sj = dst[j], src[j]
+        for i in range(src.shape[1]):
+            dj[i] = sj[i]
+
+
+def _scale_rows_py(a, k):
+    """a *= k (2-D, the same shape)."""
+    for j in prange(a.shape[0]):
+        aj, kj = a[j], k[j]
+        for i in range(a.shape[1]):
+            aj[i] *= kj[i]
+
+
+_copy_rows = njit(cache=True, parallel=True)(_copy_rows_py)
+_scale_rows = njit(cache=True, parallel=True)(_scale_rows_py)
+_copy_rows_s = njit(cache=True)(_copy_rows_py)  # (one worker: the coarse grid of the preconditioner)
+_scale_rows_s = njit(cache=True)(_scale_rows_py)
 
 
 @njit(cache=True, parallel=True)

@@ -96,7 +96,7 @@ class ElasticInfluence:
         my = np.arange(-(self.ny - 1), self.ny) * self.dy_m
         if self.rigid:
             self.kernel = np.zeros((2 * self.nx - 1, 2 * self.ny - 1))
-            self._kf_t = None
+            self._kfs_t = None
             return
         self.kernel = patch_kernel(mx[:, None], my[None, :], self.dx_m, self.dy_m, self.reduced_modulus_Pa)
         self._sx = sfft.next_fast_len(2 * self.nx - 1, real=True)
@@ -114,14 +114,14 @@ class ElasticInfluence:
             kp[-(nx_ - 1):, -(ny_ - 1):] = K[:nx_ - 1, :ny_ - 1]
         # spectrum in the solver's (y, x) layout: x (the long, contiguous axis) is transformed
         # first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
-        self._kf_t = sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers)
+        # Both inverse transforms are unnormalised, their 1 / (sx sy) folded into the kept spectrum.
+        kf = sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers)
+        kf *= 1.0 / (self._sx * self._sy)
+        self._kfs_t = kf
         # The padded kernel is even in both lags (lag m sits at m and sx - m), so its spectrum
         # is real (imaginary part 2e-15 of the real one at 1800x180): the single-precision
         # product of _deflect_t multiplies by its real part alone.
-        self._kf32_t = self._kf_t.real.astype(np.float32)
-        # (ducc0: both inverse transforms unnormalised, their 1 / (sx sy) folded into the spectrum)
-        scale = 1.0 / (self._sx * self._sy)
-        self._kfs_t, self._kfs32_t = self._kf_t * scale, (self._kf_t.real * scale).astype(np.float32)
+        self._kfs32_t = kf.real.astype(np.float32)
         self._coarse_x = {}  # c -> the influence of the grid c times coarser along x
 
     @classmethod
@@ -202,7 +202,7 @@ class ElasticInfluence:
         # zero padding (n=) copied the half-spectrum and made the forward y transform cost
         # 10-13 ms instead of 3 ms at 1800x180 (whole deflection 24-28 -> 11-12 ms).
         wk = self.workers
-        name, kf = ("buf32", self._kf32_t) if single else ("buf", self._kf_t)
+        name, kf = ("buf32", self._kfs32_t) if single else ("buf", self._kfs_t)
         buf = getattr(self._tls, name, None)
         if buf is None:
             buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64 if single else complex)
@@ -212,8 +212,8 @@ class ElasticInfluence:
         buf[ny:] = 0.0
         q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
         q *= kf
-        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk)
-        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk)
+        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk, norm="forward")  # (unnormalised)
+        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk, norm="forward")
         out_t[...] = w[:, : self.nx]
         return out_t
 

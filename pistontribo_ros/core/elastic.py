@@ -115,7 +115,9 @@ class ElasticInfluence:
         # spectrum in the solver's (y, x) layout: x (the long, contiguous axis) is transformed
         # first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
         # Both inverse transforms are unnormalised, their 1 / (sx sy) folded into the kept spectrum.
-        kf = sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers)
+        # Kept as (sx // 2 + 1, sy), y contiguous: the y transforms run along rows, 1.5 against
+        # 3.0 ms at 1800x180 (a deflection 7.6-8.1 against 9.9 ms, /tmp/s28/fftT.py).
+        kf = np.ascontiguousarray(sfft.rfft2(np.ascontiguousarray(kp.T), workers=self.workers).T)
         kf *= 1.0 / (self._sx * self._sy)
         self._kfs_t = kf
         # The padded kernel is even in both lags (lag m sits at m and sx - m), so its spectrum
@@ -205,22 +207,24 @@ class ElasticInfluence:
         name, kf = ("buf32", self._kfs32_t) if single else ("buf", self._kfs_t)
         buf = getattr(self._tls, name, None)
         if buf is None:
-            buf = np.zeros((self._sy, self._sx // 2 + 1), dtype=np.complex64 if single else complex)
+            buf = np.zeros((self._sx // 2 + 1, self._sy), dtype=np.complex64 if single else complex)
             setattr(self._tls, name, buf)
         ny = self.ny
-        buf[:ny] = sfft.rfft(p_t.astype(np.float32, copy=False) if single else p_t, n=self._sx, axis=1, workers=wk)
-        buf[ny:] = 0.0
-        q = sfft.fft(buf, axis=0, overwrite_x=True, workers=wk)
+        buf[:, :ny] = sfft.rfft(p_t.astype(np.float32, copy=False) if single else p_t, n=self._sx, axis=1,
+                                workers=wk).T
+        buf[:, ny:] = 0.0
+        q = sfft.fft(buf, axis=1, overwrite_x=True, workers=wk)
         q *= kf
-        q = sfft.ifft(q, axis=0, overwrite_x=True, workers=wk, norm="forward")  # (unnormalised)
-        w = sfft.irfft(q[:ny], n=self._sx, axis=1, workers=wk, norm="forward")
+        q = sfft.ifft(q, axis=1, overwrite_x=True, workers=wk, norm="forward")  # (unnormalised)
+        w = sfft.irfft(q[:, :ny].T, n=self._sx, axis=1, workers=wk, norm="forward")
         out_t[...] = w[:, : self.nx]
         return out_t
 
     def _deflect_ducc_t(self, p_t, out_t, single):
         """_deflect_t by ducc0's transforms, each into a buffer kept per thread and precision: the
-        padded pressure (zero beyond nx, only its first nx columns written), its x spectrum (rows
-        beyond ny zero, never written), the 2-D spectrum (transformed in place) and the padded
+        padded pressure (zero beyond nx, only its first nx columns written), its x spectrum and
+        the 2-D spectrum, both (sx // 2 + 1, sy) with y contiguous (the x spectrum's columns
+        beyond ny zero, never written; the 2-D one transformed in place), and the padded
         deflection.  1800x180 on 2 threads: 5-7 ms against 10-11 ms (double), 3.4-4.5 ms against
         4.5-7.5 ms (single) by scipy.fft, which allocates each result (/tmp/s28/fftlib.py)."""
         name = "ducc32" if single else "ducc"
@@ -228,8 +232,8 @@ class ElasticInfluence:
         if bufs is None:
             rt, ct = (np.float32, np.complex64) if single else (float, complex)
             sxh = self._sx // 2 + 1
-            bufs = (np.zeros((self.ny, self._sx), rt), np.zeros((self._sy, sxh), ct),
-                    np.empty((self._sy, sxh), ct), np.empty((self.ny, self._sx), rt))
+            bufs = (np.zeros((self.ny, self._sx), rt), np.zeros((sxh, self._sy), ct),
+                    np.empty((sxh, self._sy), ct), np.empty((self.ny, self._sx), rt))
             setattr(self._tls, name, bufs)
         pad, spec_x, spec, w = bufs
         ny, nx, wk = self.ny, self.nx, self.workers
@@ -239,11 +243,11 @@ class ElasticInfluence:
         # numpy's, whose SIMD loop fuses its multiply-adds)
         par = wk > 1
         (_copy_rows if par else _copy_rows_s)(pad[:, :nx], p_t)
-        _ducc_fft.r2c(pad, axes=(1,), out=spec_x[:ny], nthreads=wk)
-        _ducc_fft.c2c(spec_x, axes=(0,), forward=True, out=spec, nthreads=wk)
+        _ducc_fft.r2c(pad, axes=(1,), out=spec_x[:, :ny].T, nthreads=wk)
+        _ducc_fft.c2c(spec_x, axes=(1,), forward=True, out=spec, nthreads=wk)
         (_scale_rows if par else _scale_rows_s)(spec, self._kfs32_t if single else self._kfs_t)
-        _ducc_fft.c2c(spec, axes=(0,), forward=False, out=spec, nthreads=wk)
-        _ducc_fft.c2r(spec[:ny], axes=(1,), lastsize=self._sx, forward=False, out=w, nthreads=wk,
+        _ducc_fft.c2c(spec, axes=(1,), forward=False, out=spec, nthreads=wk)
+        _ducc_fft.c2r(spec[:, :ny].T, axes=(1,), lastsize=self._sx, forward=False, out=w, nthreads=wk,
                       allow_overwriting_input=True)
         (_copy_rows if par else _copy_rows_s)(out_t, w[:, :nx])
         return out_t

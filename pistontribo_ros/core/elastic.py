@@ -112,8 +112,8 @@ class ElasticInfluence:
             kp[:nx_, -(ny_ - 1):] = K[nx_ - 1:, :ny_ - 1]
         if nx_ > 1 and ny_ > 1:
             kp[-(nx_ - 1):, -(ny_ - 1):] = K[:nx_ - 1, :ny_ - 1]
-        # spectrum in the solver's (y, x) layout: x (the long, contiguous axis) is transformed
-        # first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
+        # spectrum of the pressure in the solver's (y, x) layout: x (the long, contiguous axis) is
+        # transformed first by a real FFT, y second (12 ms instead of 23 ms per deflection at 1800x180)
         # Both inverse transforms are unnormalised, their 1 / (sx sy) folded into the kept spectrum.
         # Kept as (sx // 2 + 1, sy), y contiguous: the y transforms run along rows, 1.5 against
         # 3.0 ms at 1800x180 (a deflection 7.6-8.1 against 9.9 ms, /tmp/s28/fftT.py).
@@ -199,8 +199,8 @@ class ElasticInfluence:
         if _ducc_fft is not None:
             return self._deflect_ducc_t(p_t, out_t, single)
         # rows beyond ny of the padded pressure are zero: real transform along x on the ny
-        # rows only, then along y over a buffer whose rows beyond ny are zero; the inverse
-        # keeps only ny rows.  The y padding is written into a kept buffer: scipy.fft's own
+        # rows only, then along y over a buffer whose y entries beyond ny are zero; the inverse
+        # keeps only ny of them.  The y padding is written into a kept buffer: scipy.fft's own
         # zero padding (n=) copied the half-spectrum and made the forward y transform cost
         # 10-13 ms instead of 3 ms at 1800x180 (whole deflection 24-28 -> 11-12 ms).
         wk = self.workers
@@ -241,15 +241,26 @@ class ElasticInfluence:
         # 0.70 -> 0.57 / 0.39 -> 0.22 ms (double / single) at 1800x180 against numpy's one thread,
         # /tmp/s28/mul.py; the single product the same bits, the double one within an ulp of
         # numpy's, whose SIMD loop fuses its multiply-adds)
+        # (one worker, the coarse grid of the preconditioner: numpy's own)
+        kf = self._kfs32_t if single else self._kfs_t
         par = wk > 1
-        (_copy_rows if par else _copy_rows_s)(pad[:, :nx], p_t)
+        if par:
+            _copy_rows(pad[:, :nx], p_t)
+        else:
+            pad[:, :nx] = p_t
         _ducc_fft.r2c(pad, axes=(1,), out=spec_x[:, :ny].T, nthreads=wk)
         _ducc_fft.c2c(spec_x, axes=(1,), forward=True, out=spec, nthreads=wk)
-        (_scale_rows if par else _scale_rows_s)(spec, self._kfs32_t if single else self._kfs_t)
+        if par:
+            _scale_rows(spec, kf)
+        else:
+            spec *= kf
         _ducc_fft.c2c(spec, axes=(1,), forward=False, out=spec, nthreads=wk)
         _ducc_fft.c2r(spec[:, :ny].T, axes=(1,), lastsize=self._sx, forward=False, out=w, nthreads=wk,
                       allow_overwriting_input=True)
-        (_copy_rows if par else _copy_rows_s)(out_t, w[:, :nx])
+        if par:
+            _copy_rows(out_t, w[:, :nx])
+        else:
+            out_t[...] = w[:, :nx]
         return out_t
 
     def _deflect_coarse_t(self, p_t, out_t, c):
@@ -282,7 +293,8 @@ class ElasticInfluence:
         return out_t
 
 
-def _copy_rows_py(dst, src):
+@njit(cache=True, parallel=True)
+def _copy_rows(dst, src):
     """dst[...] = src (2-D, the same shape; casts as numpy's assignment does)."""
     for j in prange(src.shape[0]):
         dj, sj = dst[j], src[j]
@@ -290,18 +302,13 @@ def _copy_rows_py(dst, src):
             dj[i] = sj[i]
 
 
-def _scale_rows_py(a, k):
+@njit(cache=True, parallel=True)
+def _scale_rows(a, k):
     """a *= k (2-D, the same shape)."""
     for j in prange(a.shape[0]):
         aj, kj = a[j], k[j]
         for i in range(a.shape[1]):
             aj[i] *= kj[i]
-
-
-_copy_rows = njit(cache=True, parallel=True)(_copy_rows_py)
-_scale_rows = njit(cache=True, parallel=True)(_scale_rows_py)
-_copy_rows_s = njit(cache=True)(_copy_rows_py)  # (one worker: the coarse grid of the preconditioner)
-_scale_rows_s = njit(cache=True)(_scale_rows_py)
 
 
 @njit(cache=True, parallel=True)

@@ -449,6 +449,26 @@ def test_warm_start_and_rigid_is_zero_influence():
     assert np.all(cold.deflection_m == 0.0)
 
 
+def test_result_fields_are_views_no_later_solve_writes(conformal_skirt):
+    """The result's fields are the solver's (ny, nx) arrays transposed, not copies: the
+    warm-started solves that follow (the elastic one through the same workspace and deflection
+    buffers) must leave them as they were, and the caller's p_init is never written."""
+    h2, dx, dy, u, lub, el, base = conformal_skirt
+    first = solve_reynolds(h2, dx, dy, u, lub, elastic=el, p_init_Pa=base.p_Pa)
+    assert first.success and first.p_Pa.shape == h2.shape and first.p_Pa.flags.f_contiguous
+    names = ("p_Pa", "h_m", "deflection_m", "rho", "eta")
+    kept = {k: getattr(first, k).copy() for k in names}
+    base_p = base.p_Pa.copy()
+    for sign in (-1.0, 1.0):
+        again = solve_reynolds(h2 * (1.0 + sign * 1e-3), dx, dy, u, lub, elastic=el, p_init_Pa=first.p_Pa)
+        assert again.success
+        rigid = solve_reynolds(h2, dx, dy, u, ISO, p_init_Pa=first.p_Pa)
+        assert rigid.success
+    for k in names:
+        assert np.array_equal(getattr(first, k), kept[k]), k
+    assert np.array_equal(base.p_Pa, base_p)
+
+
 def test_shear_stress_couette_and_poiseuille_signs():
     h, dx, dy = small_case()
     res = solve_reynolds(h, dx, dy, 0.5, ISO)

@@ -2813,7 +2813,10 @@ class FloatingRegion:
 class ReynoldsResult:
     """Outcome of :func:`solve_reynolds` (modelled on ``scipy.optimize.OptimizeResult``).
 
-    Arrays are (nx, ny), SI units.  ``load_N`` is the trapezoidal integral of p over the
+    Arrays are (nx, ny), SI units: the solver's own (ny, nx) working arrays, transposed (views
+    in Fortran order, which no later solve writes; ``np.ascontiguousarray`` gives a C-ordered
+    copy).  Copying five 1800x180 fields into C order cost a rigid bench solve 3-4 ms of its
+    60-70.  ``load_N`` is the trapezoidal integral of p over the
     whole domain (eq. 21), ``region_loads_N`` the same over each floating mask;
     ``residual`` is the scaled complementarity residual max|min(p - p_cav, F/J_ii)| /
     max(p - p_cav) and ``pressure_change`` the eq. 24 max-norm relative change of the last
@@ -3624,9 +3627,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     cav = float(np.mean((p[1:-1, 1:-1] - pcav) <= 0.0))
     result = ReynoldsResult(
         success=bool(success), message=message, nit=int(nit),
-        p_Pa=np.ascontiguousarray(p.T), h_m=np.ascontiguousarray(h.T),
-        deflection_m=np.zeros((nx, ny)) if rigid else np.ascontiguousarray(w_t.T),
-        rho=np.ascontiguousarray(rho.T), eta=np.ascontiguousarray(eta.T), offsets_m=tuple(float(c) for c in offsets),
+        p_Pa=p.T, h_m=h.T, deflection_m=np.zeros((nx, ny)) if rigid else w_t.T,
+        rho=rho.T, eta=eta.T, offsets_m=tuple(float(c) for c in offsets),
         load_N=load, region_loads_N=tuple(float(x) for x in loads), residual=res_norm,
         pressure_change=float(pchange), min_film_m=hmin_raw_final, cavitated_fraction=cav,
         dx_m=dx, dy_m=dy, u_m_s=u, nit_linear=int(nit_linear), history=tuple(history),

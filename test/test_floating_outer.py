@@ -103,10 +103,11 @@ _LEAD_IN_0 = PistonState(time_s=-2.2222222222222088e-4, crank_angle_rad=-1.46607
                          gas_pressure_Pa=200347.48221476554)
 
 
-# Newton-iteration cap of the ablation solves below (GMRES of a single iteration): they take
-# 89-106 Newton iterations, a count that moves with the round-off of the deflection's transforms
-# (scipy.fft's 94, ducc0's 106 for the first test's forced run), so they get room above the
-# default cap of 100
+# Newton-iteration cap of the ablation solves below (GMRES of a single iteration): they took
+# 89-106 Newton iterations with linearly interpolating V-cycles, a count that moved with the
+# round-off of the deflection's transforms (scipy.fft's 94, ducc0's 106 for the first test's
+# forced run), 70-79 since the y-interpolation follows the operator (_interp_weights), so they
+# get room above the default cap of 100
 _ABLATION_CAP = 200
 
 
@@ -127,11 +128,12 @@ def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_nee
     # Both rings' loads are far off (oil-control ring 121 N against 239 N, compression ring
     # 36 N against 45 N) when the fallback starts, and the compression ring's load is nearly
     # flat in its offset (46-77 N from 20 to 80 um).  With the pressure converged to tol before
-    # each outer step (5-12 Newton iterations) the outer steps cost about twice the linear work
-    # of steps converged to a tenth of the load error (_OFFSET_OUTER_FORCING): cap 200, ducc0's
-    # transforms, 110 Newton / 443 GMRES iterations against 106 / 211 (scipy.fft's: 116 / 472
-    # against 94 / 188); under the default cap of 100 the first always fails (5 outer steps,
-    # load error 0.48 when measured with scipy.fft).
+    # each outer step (5-12 Newton iterations) the outer steps cost more Newton and linear
+    # iterations than steps converged to a tenth of the load error (_OFFSET_OUTER_FORCING):
+    # 79 Newton / 146 GMRES iterations against 70 / 125 (ducc0's transforms, V-cycles with the
+    # operator's y-interpolation).  With linearly interpolating V-cycles it was about twice the
+    # linear work, 110 / 443 against 106 / 211 (scipy.fft's transforms: 116 / 472 against
+    # 94 / 188), and the unforced solve failed under the default cap of 100.
     # (GMRES solves of a single iteration, as before _GM_MIN_ITER: with two at least, the
     # bordered Newton converges this state before the fallback - the next test.)
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", 1)
@@ -144,10 +146,7 @@ def test_the_outer_iteration_converges_the_pressure_only_as_far_as_the_loads_nee
         assert reynolds._OFFSET_OUTER_AFTER < res.nit < _ABLATION_CAP
         assert max(_load_errors(res, kw)) <= cfg.solver.residual_tol
     full, forced = runs[0.0][2], runs[reynolds._OFFSET_OUTER_FORCING][2]
-    assert forced.nit_linear <= 0.6 * full.nit_linear, (forced.nit_linear, full.nit_linear)
-    monkeypatch.setattr(reynolds, "_OFFSET_OUTER_FORCING", 0.0)
-    cfg, kw, res = _solve_lead_in_0(captured)  # (the default cap)
-    assert not res.success and res.nit == cfg.solver.max_iterations
+    assert forced.nit_linear < full.nit_linear and forced.nit < full.nit, (forced, full)
 
 
 @pytest.mark.parametrize("min_iter", [1, reynolds._GM_MIN_ITER])
@@ -155,8 +154,8 @@ def test_two_gmres_iterations_at_least_converge_the_bordered_newton_before_the_f
                                                                                         min_iter):
     # The same lead-in state: GMRES solves stopped after one iteration (a scaled preconditioned
     # residual, which met the relative residual test while it missed the offsets' coupling)
-    # kept the loads off until the fallback (89-106 Newton iterations, hence _ABLATION_CAP); with
-    # two at least, the bordered Newton converges it in 25.
+    # kept the loads off until the fallback (70-79 Newton iterations, hence _ABLATION_CAP); with
+    # two at least, the bordered Newton converges it before the fallback.
     monkeypatch.setattr(reynolds, "_GM_MIN_ITER", min_iter)
     cfg, kw, res = _solve_lead_in_0(captured, cap=_ABLATION_CAP if min_iter == 1 else None)
     assert res.success, res.message

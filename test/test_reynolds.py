@@ -982,17 +982,22 @@ def test_residual_after_a_zebra_sweep_is_computed_on_one_colour(b):
     assert b == 1 or L0.plain.all()  # (these lines are diagonally dominant)
 
 
-def test_row_max_abs_kernel_equals_numpy_and_keeps_nan():
+def test_row_max_scaled_kernel_equals_numpy_and_keeps_nan():
+    # the multigrid's residual measure: max |a| / the diagonal band b of a level's B0, per line
     from pistontribo_ros.core import reynolds as R
-    a = np.random.default_rng(2).standard_normal((7, 30))
-    rows = np.empty(7)
-    for k in (R._max_abs_rows, R._max_abs_rows_s):
-        k(a, rows)
-        np.testing.assert_array_equal(rows, np.abs(a).max(axis=1))
-        b = a.copy()
-        b[3, 4] = np.nan  # (a NaN residual must not read as converged)
-        k(b, rows)
-        assert np.isnan(rows[3]) and np.array_equal(np.delete(rows, 3), np.delete(np.abs(a).max(axis=1), 3))
+    rng = np.random.default_rng(2)
+    a = rng.standard_normal((7, 30))
+    for b in (1, 2):
+        B0 = rng.uniform(0.5, 3.0, (7, 30, 2 * b + 1))
+        want = (np.abs(a) / B0[:, :, b]).max(axis=1)
+        rows = np.empty(7)
+        for k in (R._max_scaled_rows, R._max_scaled_rows_s):
+            k(a, B0, b, rows)
+            np.testing.assert_array_equal(rows, want)
+            c = a.copy()
+            c[3, 4] = np.nan  # (a NaN residual must not read as converged)
+            k(c, B0, b, rows)
+            assert np.isnan(rows[3]) and np.array_equal(np.delete(rows, 3), np.delete(want, 3))
 
 
 @pytest.mark.parametrize("serial", [False, True])
@@ -1088,7 +1093,7 @@ def test_fused_newton_kernels_equal_their_numpy_formulas():
     want = ~interior | ((ps - pcav) < Fs / diag)
     np.testing.assert_array_equal(fixed, want)
     np.testing.assert_array_equal(dpA, np.where(want & interior, pcav - ps, 0.0))
-    assert 0 < want.sum() < want.size and fmax.max() == np.abs(np.where(want, 0.0, F)).max()
+    assert 0 < want.sum() < want.size and fmax.max() == np.abs(np.where(want, 0.0, F / diag)).max()
     dp = rng.standard_normal((ny, nx))
     p_new = np.empty((ny, nx))
     R._take_step(p, dp, 0.7, pcav, amb, interior, fixed, 0.0, p_new, rows)
@@ -1252,13 +1257,29 @@ def _dense(B0, Bm, Bp, b):
     return A
 
 
+def _y_weights(rng, ny, nx, mask):
+    """Interpolation weights as _interp_weights leaves them: even lines the mask, odd lines
+    weights in [0, 1] (summing to at most 1) times the mask; and P (ny nx, nyc nx) from them."""
+    nyc = (ny - 1) // 2 + 1
+    pw0 = np.where(np.arange(ny)[:, None] % 2 == 0, 1.0, rng.uniform(0.0, 0.7, (ny, nx))) * mask
+    pw1 = np.where(np.arange(ny)[:, None] % 2 == 0, 0.0, rng.uniform(0.0, 0.3, (ny, nx))) * mask
+    P = np.zeros((ny * nx, nyc * nx))
+    for j in range(ny):
+        for i in range(nx):
+            P[j * nx + i, (j // 2) * nx + i] = pw0[j, i]
+            if j % 2 == 1 and j // 2 + 1 < nyc:
+                P[j * nx + i, (j // 2 + 1) * nx + i] = pw1[j, i]
+    return pw0, pw1, P
+
+
 @pytest.mark.parametrize("b", [1, 2])
 @pytest.mark.parametrize("serial", [False, True])
 @pytest.mark.parametrize("ycentre", [False, True])
 def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial, ycentre):
-    # coarse line J = fine line 2J, linear interpolation in y, no correction on fixed fine
-    # nodes: the banded coarse operator equals P^T A P densely built; a coarse node left with
-    # no coupling is fixed (identity row).  ycentre: the y-couplings have their centre entries
+    # coarse line J = fine line 2J, interpolation in y of the weights pw0, pw1 (which carry the
+    # fine mask: no correction on fixed fine nodes): the banded coarse operator equals P^T A P
+    # densely built, and _restrict / _prolong_add are P^T and P; a coarse node left with no
+    # coupling is fixed (identity row).  ycentre: the y-couplings have their centre entries
     # only (the fine level as _assemble writes it), given as (ny, nx, 1) (its ym, yp)
     from pistontribo_ros.core import reynolds as R
     rng = np.random.default_rng(17 + b)
@@ -1270,16 +1291,12 @@ def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial
         Bp[:, :, off] = 0.0
     mask = (rng.uniform(size=(ny, nx)) > 0.35).astype(float)
     mask[:, 3] = 0.0  # a column fixed on every line: its coarse nodes keep no coupling
+    pw0, pw1, P = _y_weights(rng, ny, nx, mask)
     nyc = (ny - 1) // 2 + 1
     C0, Cm, Cp = (np.zeros((nyc, nx, nb)) for _ in range(3))
     maskc = np.zeros((nyc, nx))
     ys = (np.ascontiguousarray(Bm[:, :, b:b + 1]), np.ascontiguousarray(Bp[:, :, b:b + 1])) if ycentre else (Bm, Bp)
-    (R._galerkin_s if serial else R._galerkin)(B0, *ys, mask, b, C0, Cm, Cp, maskc, ycentre)
-    P = np.zeros((ny * nx, nyc * nx))
-    for j in range(ny):
-        for i in range(nx):
-            for J, w in ([(j // 2, 1.0)] if j % 2 == 0 else [((j - 1) // 2, 0.5), ((j + 1) // 2, 0.5)]):
-                P[j * nx + i, J * nx + i] = w * mask[j, i]
+    (R._galerkin_s if serial else R._galerkin)(B0, *ys, pw0, pw1, b, C0, Cm, Cp, maskc, ycentre)
     ref = P.T @ _dense(B0, Bm, Bp, b) @ P
     got = _dense(C0, Cm, Cp, b)
     free = maskc.ravel() > 0
@@ -1288,6 +1305,75 @@ def test_galerkin_coarse_operator_is_r_a_p_of_the_masked_interpolation(b, serial
     fixed = np.flatnonzero(~free)
     np.testing.assert_array_equal(got[fixed], np.eye(nyc * nx)[fixed])
     assert not got[np.ix_(free, ~free)].any() and not ref[:, ~free].any()
+    r, ec, e = rng.standard_normal((ny, nx)), rng.standard_normal((nyc, nx)), rng.standard_normal((ny, nx))
+    rc = np.empty((nyc, nx))
+    (R._restrict_s if serial else R._restrict)(r, pw0, pw1, rc)
+    np.testing.assert_allclose(rc.ravel(), P.T @ r.ravel(), rtol=1e-14, atol=1e-14)
+    want = e.ravel() + P @ ec.ravel()
+    (R._prolong_add_s if serial else R._prolong_add)(ec, pw0, pw1, e)
+    np.testing.assert_allclose(e.ravel(), want, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("serial", [False, True])
+@pytest.mark.parametrize("ny", [9, 10])
+def test_coarse_y_operator_is_the_galerkin_product_with_no_x_band(serial, ny):
+    # _galerkin_y, the products written out, equals _galerkin with b = 0 (the y-operator's
+    # (ny, nx, 1) bands): an odd and an even line count (the last coarse line without a
+    # coarse neighbour above)
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(5 + ny)
+    nx = 12
+    mask = (rng.uniform(size=(ny, nx)) > 0.3).astype(float)
+    mask[:, 4] = 0.0
+    pw0, pw1, _P = _y_weights(rng, ny, nx, mask)
+    ayd = rng.uniform(0.5, 2.0, (ny, nx, 1))
+    aym, ayp = (-rng.uniform(0.0, 1.0, (ny, nx, 1)) for _ in range(2))
+    nyc = (ny - 1) // 2 + 1
+    want = [np.zeros((nyc, nx, 1)) for _ in range(3)]
+    R._galerkin(ayd, aym, ayp, pw0, pw1, 0, *want, np.zeros((nyc, nx)), False)
+    got = [np.full((nyc, nx, 1), np.nan) for _ in range(3)]
+    (R._galerkin_y_s if serial else R._galerkin_y)(ayd, aym, ayp, pw0, pw1, *got)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-15)
+    assert np.all(got[0][:, 4] == 1.0) and not got[1][:, 4].any() and not got[2][:, 4].any()
+
+
+@pytest.mark.parametrize("serial", [False, True])
+def test_y_interpolation_solves_each_odd_line_of_the_y_operator(serial):
+    # A y-flux operator of conductances that change by orders of magnitude from line to line
+    # (rho h^3 / (12 eta) across a skirt's profile), some nodes fixed (p = p_cav): the odd lines'
+    # interpolated values from their even neighbours (_y_operator, _interp_weights) satisfy
+    # their rows exactly, a fixed neighbour counting as 0 - where linear interpolation leaves a
+    # residual of the order of the values.  A row whose weights leave [0, 1] keeps (1/2, 1/2).
+    from pistontribo_ros.core import reynolds as R
+    rng = np.random.default_rng(8)
+    ny, nx = 11, 7
+    c = 10.0 ** rng.uniform(-3.0, 3.0, (ny - 1, nx))  # conductance of the face between j, j + 1
+    mask = (rng.uniform(size=(ny, nx)) > 0.25).astype(float)
+    mask[0] = mask[-1] = 0.0
+    ymu, ypu = np.zeros((ny, nx)), np.zeros((ny, nx))
+    ymu[1:], ypu[:-1] = -c, -c
+    ym = ymu * mask * np.vstack([np.zeros((1, nx)), mask[:-1]])  # (no coupling to a fixed node)
+    yp = ypu * mask * np.vstack([mask[1:], np.zeros((1, nx))])
+    ayd, aym, ayp = (np.zeros((ny, nx, 1)) for _ in range(3))
+    (R._y_operator_s if serial else R._y_operator)(ym, yp, ymu, ypu, mask, ayd, aym, ayp)
+    pw0, pw1 = np.zeros((ny, nx)), np.zeros((ny, nx))
+    (R._interp_weights_s if serial else R._interp_weights)(ayd, aym, ayp, mask, pw0, pw1)
+    ec = rng.standard_normal(((ny - 1) // 2 + 1, nx))
+    e = np.zeros((ny, nx))
+    (R._prolong_add_s if serial else R._prolong_add)(ec, pw0, pw1, e)
+    assert np.array_equal(e[::2], ec * mask[::2]) and not e[mask == 0].any()
+    for j in range(1, ny - 1, 2):
+        for i in range(nx):
+            if mask[j, i]:
+                row = ayd[j, i, 0] * e[j, i] + ym[j, i] * e[j - 1, i] + yp[j, i] * e[j + 1, i]
+                assert abs(row) <= 1e-12 * ayd[j, i, 0] * np.abs(e[j - 1:j + 2, i]).max()
+    lin = 0.5 * (e[0:-2:2] + e[2::2]) * mask[1::2]
+    assert np.abs(lin - e[1::2]).max() > 0.1 * np.abs(e).max()  # (what linear interpolation misses)
+    mask[1, 0] = 1.0
+    ayd[1, 0, 0] = -1.0  # no positive diagonal: linear interpolation
+    (R._interp_weights_s if serial else R._interp_weights)(ayd, aym, ayp, mask, pw0, pw1)
+    assert pw0[1, 0] == pw1[1, 0] == 0.5 * mask[1, 0]
 
 
 @pytest.mark.parametrize("serial, nreg", [(False, 0), (True, 0), (False, 1), (False, 2), (True, 2)])

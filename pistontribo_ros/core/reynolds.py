@@ -443,13 +443,14 @@ def _zebra_sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e, color):
 
 
 @njit(cache=True, parallel=True)
-def _max_abs_rows(a, rows):
-    """rows[j] = max |a[j, :]| (NaN propagates), without numpy's temporary |a|."""
+def _max_scaled_rows(a, B0, b, rows):
+    """rows[j] = max_i |a[j, i]| / B0[j, i, b] (the diagonal of a level's bands; NaN
+    propagates), without numpy's temporaries."""
     ny, nx = a.shape
     for j in prange(ny):
         m = 0.0
         for i in range(nx):
-            v = abs(a[j, i])
+            v = abs(a[j, i]) / B0[j, i, b]
             if v > m:
                 m = v
             elif v != v:
@@ -521,11 +522,111 @@ def _gal_acc_centre(C, Bs, mj, mjp, ww, nx, b):
 
 
 @njit(cache=True, parallel=True)
-def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
-    """Coarse operator R A P for linear interpolation in y (coarse line J = fine line 2J),
-    P weighted by the fine mask (fixed fine nodes receive no correction); a coarse node with
-    no coupling left is fixed (identity row, maskc = 0).  ``ycentre``: Bm and Bp are (ny, nx, 1),
-    the fine level's y-coupling of one coefficient per node (ym, yp: see _assemble)."""
+def _y_operator(ym, yp, ymu, ypu, mask, ayd, aym, ayp):
+    """The fine level's y-operator, the Poiseuille y-flux alone, as (ny, nx, 1) bands for the
+    y-interpolation (_interp_weights): the couplings ym, yp of the masked operator (none to a
+    fixed node) and the diagonal -(ymu + ypu) of the unmasked one (a fixed neighbour line counts
+    as a correction of 0, not as no coupling); identity rows on the fixed nodes."""
+    ny, nx = ym.shape
+    for j in prange(ny):
+        for i in range(nx):
+            if mask[j, i] == 0.0:
+                ayd[j, i, 0] = 1.0
+                aym[j, i, 0] = 0.0
+                ayp[j, i, 0] = 0.0
+            else:
+                ayd[j, i, 0] = -(ymu[j, i] + ypu[j, i])
+                aym[j, i, 0] = ym[j, i]
+                ayp[j, i, 0] = yp[j, i]
+
+
+@njit(cache=True, parallel=True)
+def _interp_weights(ayd, aym, ayp, mask, pw0, pw1):
+    """The y-interpolation of a semicoarsened level (coarse line J = fine line 2J) from the
+    level's y-operator (ayd, aym, ayp: _y_operator on the fine level, its Galerkin products
+    below): pw0[j, i] and pw1[j, i] weigh the corrections of node (j, i)'s coarse parents, lines
+    j // 2 and j // 2 + 1.  An even line takes its parent's (pw0 = 1), an odd line
+    -aym / ayd and -ayp / ayd: the node's y-row solved for it (exact for a problem in y alone,
+    the interpolation of a line relaxation's smooth error).  Both times the node's mask (fixed
+    nodes receive no correction).  Rows without a positive diagonal, or whose weights fall
+    outside [0, 1], keep linear interpolation (1/2, 1/2)."""
+    ny, nx = mask.shape
+    for j in prange(ny):
+        for i in range(nx):
+            m = mask[j, i]
+            if j % 2 == 0:
+                pw0[j, i] = m
+                pw1[j, i] = 0.0
+                continue
+            wl = 0.5
+            wh = 0.5
+            d = ayd[j, i, 0]
+            if d > 0.0:
+                a = -aym[j, i, 0] / d
+                c = -ayp[j, i, 0] / d
+                if a >= 0.0 and c >= 0.0 and a + c <= 1.0 + 1e-12:
+                    wl = a
+                    wh = c
+            pw0[j, i] = m * wl
+            pw1[j, i] = m * wh
+
+
+@njit(cache=True, parallel=True)
+def _galerkin_y(ayd, aym, ayp, pw0, pw1, cd, cm, cp):
+    """The coarse y-operator R A_y P of a level's (ayd, aym, ayp: (ny, nx, 1) bands, one
+    tridiagonal system in y per x-node) for the interpolation pw0, pw1 (R = P^T): _galerkin with
+    b = 0, its products written out.  Coarse node J's fine support is line 2J (weight a =
+    pw0[2J]), 2J - 1 (u = pw1[2J - 1]) and 2J + 1 (l = pw0[2J + 1]); with the fine rows'
+    (m, d, p) = (aym, ayd, ayp):
+        cd = a^2 d_2J + u^2 d_2J-1 + l^2 d_2J+1 + a u (m_2J + p_2J-1) + a l (p_2J + m_2J+1),
+        cp = a p_2J u' + l d_2J+1 u' + l p_2J+1 a'   (u' = pw1[2J + 1], a' = pw0[2J + 2]),
+        cm = a m_2J l'' + u d_2J-1 l'' + u m_2J-1 a''   (l'' = pw0[2J - 1], a'' = pw0[2J - 2]),
+    a term dropped where its line is missing (cp = 0 on the last coarse line).  A coarse node
+    without a diagonal is fixed (identity row).  (_galerkin's passes over lines cost as much as
+    the full operator's product; test_reynolds checks this against it.)"""
+    nyf, nx = pw0.shape
+    nyc = cd.shape[0]
+    for J in prange(nyc):
+        r = 2 * J
+        lo = r >= 1  # line 2J - 1 (and 2J - 2) exist
+        hi = r + 1 < nyf  # line 2J + 1
+        up = J + 1 < nyc  # coarse line J + 1 (then 2J + 2 exists)
+        for i in range(nx):
+            a = pw0[r, i]
+            d0 = ayd[r, i, 0]
+            s0 = a * a * d0
+            sm = 0.0
+            sp = 0.0
+            if lo:
+                u = pw1[r - 1, i]
+                l2 = pw0[r - 1, i]
+                dl = ayd[r - 1, i, 0]
+                s0 += u * u * dl + a * u * (aym[r, i, 0] + ayp[r - 1, i, 0])
+                sm = a * aym[r, i, 0] * l2 + u * dl * l2 + u * aym[r - 1, i, 0] * pw0[r - 2, i]
+            if hi:
+                l = pw0[r + 1, i]
+                dh = ayd[r + 1, i, 0]
+                s0 += l * l * dh + a * l * (ayp[r, i, 0] + aym[r + 1, i, 0])
+                if up:
+                    u1 = pw1[r + 1, i]
+                    sp = a * ayp[r, i, 0] * u1 + l * dh * u1 + l * ayp[r + 1, i, 0] * pw0[r + 2, i]
+            if s0 == 0.0:
+                cd[J, i, 0] = 1.0
+                cm[J, i, 0] = 0.0
+                cp[J, i, 0] = 0.0
+            else:
+                cd[J, i, 0] = s0
+                cm[J, i, 0] = sm
+                cp[J, i, 0] = sp
+
+
+@njit(cache=True, parallel=True)
+def _galerkin(B0, Bm, Bp, pw0, pw1, b, C0, Cm, Cp, maskc, ycentre=False):
+    """Coarse operator R A P for the interpolation in y of weights pw0, pw1 (_interp_weights;
+    R = P^T), which carry the fine mask (fixed fine nodes receive no correction); a coarse
+    node with no coupling left is fixed (identity row, maskc = 0).  ``ycentre``: Bm and Bp are
+    (ny, nx, 1), the fine level's y-coupling of one coefficient per node (ym, yp: see
+    _assemble)."""
     nyf, nx, nb = B0.shape
     nyc = C0.shape[0]
     for J in prange(nyc):
@@ -536,7 +637,7 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
             j = 2 * J + cj
             if j < 0 or j >= nyf:
                 continue
-            wj = 1.0 if cj == 0 else 0.5
+            wrow = pw1[j] if cj < 0 else pw0[j]  # (fine line j's weight on coarse line J)
             for dj in range(-1, 2):
                 jp = j + dj
                 if jp < 0 or jp >= nyf:
@@ -547,18 +648,17 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
                         if q == 1:
                             break
                         Jp = jp // 2
-                        wjp = 1.0
                     else:
                         Jp = (jp - 1) // 2 + q
-                        wjp = 0.5
                     dJ = Jp - J
                     if Jp >= nyc or dJ < -1 or dJ > 1:
                         continue
+                    wcol = pw1[jp] if q == 1 else pw0[jp]
                     Ct = C0[J] if dJ == 0 else (Cm[J] if dJ < 0 else Cp[J])
                     if ycentre and dj != 0:
-                        _gal_acc_centre(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
+                        _gal_acc_centre(Ct, Bs, wrow, wcol, 1.0, nx, b)
                     else:
-                        _gal_acc(Ct, Bs, mask[j], mask[jp], wj * wjp, nx, b)
+                        _gal_acc(Ct, Bs, wrow, wcol, 1.0, nx, b)
         for i in range(nx):
             if C0[J, i, b] == 0.0:
                 for k in range(nb):
@@ -572,35 +672,32 @@ def _galerkin(B0, Bm, Bp, mask, b, C0, Cm, Cp, maskc, ycentre=False):
 
 
 @njit(cache=True, parallel=True)
-def _restrict(r, mask, rc):
+def _restrict(r, pw0, pw1, rc):
+    """rc = R r = P^T r for the y-interpolation of weights pw0, pw1 (_interp_weights)."""
     nyf, nx = r.shape
     nyc = rc.shape[0]
     for J in prange(nyc):
+        j = 2 * J
         for i in range(nx):
-            s = 0.0
-            for cj in range(-1, 2):
-                j = 2 * J + cj
-                if j >= 0 and j < nyf:
-                    w = 1.0 if cj == 0 else 0.5
-                    s += w * mask[j, i] * r[j, i]
+            s = pw0[j, i] * r[j, i]
+            if j > 0:
+                s += pw1[j - 1, i] * r[j - 1, i]
+            if j + 1 < nyf:
+                s += pw0[j + 1, i] * r[j + 1, i]
             rc[J, i] = s
 
 
 @njit(cache=True, parallel=True)
-def _prolong_add(ec, mask, e):
+def _prolong_add(ec, pw0, pw1, e):
+    """e += P ec for the y-interpolation of weights pw0, pw1 (_interp_weights)."""
     nyf, nx = e.shape
     nyc = ec.shape[0]
     for j in prange(nyf):
+        J = j // 2
         for i in range(nx):
-            if mask[j, i] == 0.0:
-                continue
-            if j % 2 == 0:
-                v = ec[j // 2, i]
-            else:
-                J = (j - 1) // 2
-                v = 0.5 * ec[J, i]
-                if J + 1 < nyc:
-                    v += 0.5 * ec[J + 1, i]
+            v = pw0[j, i] * ec[J, i]
+            if j % 2 == 1 and J + 1 < nyc:
+                v += pw1[j, i] * ec[J + 1, i]
             e[j, i] += v
 
 
@@ -735,6 +832,13 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out, color=-1):
 # level reads 2 numbers per node for it instead of 2 (2b + 1); Galerkin coarse levels have full
 # bands.  test_reynolds checks each against its banded twin.
 
+# Cap of the rigid (linear) path's forcing term (_late_forcing).  Once the quadratic prediction
+# of the next step leaves room, a Newton step may take the projected line sweep's step alone,
+# without a V-cycle, when the sweep left at most the residual it started from (relative 1).
+# The third Newton system of a warm rigid bench solve has a round-off residual (6e-11 scaled):
+# after the sweep it stood at 0.6 of its reference, and a cap of 0.1 made it take a V-cycle
+# (1800x180: 3 / 5 -> 3 / 4 Newton / V-cycles, /tmp/s29/bcyc.py).
+_LIN_LATE_CAP = 1.0
 _PLAIN_B = 4  # widest band of the compact line factors (the elastic Newton systems' b = 2 + 2)
 
 
@@ -1260,7 +1364,8 @@ def _phi_rows(p, F, diag_s, interior, pcav, rows):
 def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, fmax):
     """Semismooth active set: fixed = not interior or p - p_cav < F / J_ii (at the swept state
     ps, Fs); dpA = the step p_cav - ps on the fixed interior nodes (0 elsewhere); fmax[j] =
-    max |F| over the free nodes of line j (F before the sweep)."""
+    max |F| / J_ii over the free nodes of line j (F before the sweep; the reference of the
+    rigid path's linear tolerance, see _Multigrid.solve)."""
     ny, nx = ps.shape
     for j in prange(ny):
         a = 0.0
@@ -1271,7 +1376,7 @@ def _active_set(ps, Fs, F, diag_s, interior, pcav, fixed, dpA, fmax):
                 dpA[j, i] = pcav - ps[j, i] if interior[j, i] else 0.0
             else:
                 dpA[j, i] = 0.0
-                v = abs(F[j, i])
+                v = abs(F[j, i]) / diag_s[j, i]
                 if v > a:
                     a = v
         fmax[j] = a
@@ -1789,6 +1894,9 @@ _residual_op_s = _serial_twin(_residual_op)
 _restrict_s = _serial_twin(_restrict)
 _prolong_add_s = _serial_twin(_prolong_add)
 _galerkin_s = _serial_twin(_galerkin)
+_interp_weights_s = _serial_twin(_interp_weights)
+_y_operator_s = _serial_twin(_y_operator)
+_galerkin_y_s = _serial_twin(_galerkin_y)
 _factor_lines_s = _serial_twin(_factor_lines)
 _faces_s = _serial_twin(_faces)
 _film_s = _serial_twin(_film)
@@ -1811,7 +1919,7 @@ _phi_rows_s = _serial_twin(_phi_rows)
 _active_set_s = _serial_twin(_active_set)
 _take_step_s = _serial_twin(_take_step)
 _residual_op_yd_s = _serial_twin(_residual_op_yd)
-_max_abs_rows_s = _serial_twin(_max_abs_rows)
+_max_scaled_rows_s = _serial_twin(_max_scaled_rows)
 
 
 class _Level:
@@ -1823,7 +1931,7 @@ class _Level:
     are then (ny, nx, 1) views of ym, yp (for _galerkin).  Galerkin coarse levels have full
     (2b + 1)-bands in Bm, Bp."""
     __slots__ = ("B0", "Bm", "Bp", "mask", "W", "Lm", "piv", "ubw", "rhs", "e", "res", "ny", "par", "ym", "yp",
-                 "yd", "B0u", "ymu", "ypu", "D", "U32", "L32", "plain")
+                 "yd", "B0u", "ymu", "ypu", "D", "U32", "L32", "plain", "pw0", "pw1", "ayd", "aym", "ayp")
 
     def __init__(self, ny, nx, b, fine=False):
         nb = 2 * b + 1
@@ -1844,6 +1952,13 @@ class _Level:
             self.Bp = np.zeros((ny, nx, nb))
             self.ym = self.yp = self.B0u = self.ymu = self.ypu = None
         self.mask = np.zeros((ny, nx))
+        # the y-interpolation from the next coarser level (_interp_weights; unused on the coarsest)
+        self.pw0 = np.zeros((ny, nx))
+        self.pw1 = np.zeros((ny, nx))
+        # and the level's y-operator it is built from (_y_operator, _galerkin with b = 0)
+        self.ayd = np.zeros((ny, nx, 1))
+        self.aym = np.zeros((ny, nx, 1))
+        self.ayp = np.zeros((ny, nx, 1))
         # factors of each line: Thomas (sub-diagonal, 1 / pivot, modified super-diagonal) when
         # b = 1, else banded LU with partial pivoting (band + fill)
         self.W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
@@ -1863,7 +1978,20 @@ class _Level:
 
 
 class _Multigrid:
-    """y-semicoarsening Galerkin multigrid with zebra x-line Gauss-Seidel (private)."""
+    """y-semicoarsening Galerkin multigrid with zebra x-line Gauss-Seidel (private).
+
+    The y-interpolation follows the operator (_interp_weights): a fine node on an odd line takes
+    its two coarse parents' corrections in the proportion of its y-couplings to them, from the
+    level's y-operator (the Poiseuille y-flux: _y_operator on the fine level, _galerkin_y below),
+    not (1/2, 1/2).  A skirt's y-couplings rho h^3 / (12 eta) change by orders of magnitude
+    across its circumferential profile, which linear interpolation takes as equal.  A warm rigid
+    1800x180 bench state (/tmp/s29/mgwhere.py): the scaled residual of the first Newton system
+    fell 7.6e-2, 9.8e-3, 1.5e-3, 2.5e-4 in cycles 1-4 linearly, 2.5e-2, 1.3e-3, 7.4e-5, 4.5e-6
+    with the operator's weights; the warm bench solves take 3 V-cycles instead of 4 for it.
+    (Weights from the whole operator's rows collapsed along x, BoxMG-like, failed: the masked
+    x-couplings at a cavitation front, 2000 times the y-couplings at dx = 18 um against dy =
+    0.83 mm, swamped the collapsed diagonals and left the coarse correction near nil; couplings
+    normalised by their own sum treated a fixed neighbour line as no coupling, a Neumann edge.)"""
 
     def __init__(self, ny, nx, b, min_lines=3):
         self.b = b
@@ -1899,9 +2027,16 @@ class _Multigrid:
         """The Galerkin coarse levels of the fine level as it is now, factorised."""
         b = self.b
         self.coarse_stale = False
+        L0 = self.levels[0]
+        if len(self.levels) > 1:
+            (_y_operator if L0.par else _y_operator_s)(L0.ym, L0.yp, L0.ymu, L0.ypu, L0.mask, L0.ayd, L0.aym, L0.ayp)
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
-            (_galerkin if lf.par else _galerkin_s)(lf.B0, lf.Bm, lf.Bp, lf.mask, b, lc.B0, lc.Bm, lc.Bp, lc.mask,
-                                                   lf.yd)
+            gal = _galerkin if lf.par else _galerkin_s
+            (_interp_weights if lf.par else _interp_weights_s)(lf.ayd, lf.aym, lf.ayp, lf.mask, lf.pw0, lf.pw1)
+            gal(lf.B0, lf.Bm, lf.Bp, lf.pw0, lf.pw1, b, lc.B0, lc.Bm, lc.Bp, lc.mask, lf.yd)
+            if lc is not self.levels[-1]:
+                (_galerkin_y if lf.par else _galerkin_y_s)(lf.ayd, lf.aym, lf.ayp, lf.pw0, lf.pw1, lc.ayd, lc.aym,
+                                                           lc.ayp)
             (_factor_lines if lc.par else _factor_lines_s)(lc.B0, b, lc.W, lc.Lm, lc.piv, lc.ubw)
 
     def smooth_fine(self, rhs, e, symmetric=False):
@@ -1957,22 +2092,34 @@ class _Multigrid:
         self._smooth(L, rhs, e, (0, 1))
         self.residual(L, rhs, e, L.res, 0)  # (the last half sweep solved the lines of colour 1)
         Lc = self.levels[l + 1]
-        (_restrict if L.par else _restrict_s)(L.res, L.mask, Lc.rhs)
+        (_restrict if L.par else _restrict_s)(L.res, L.pw0, L.pw1, Lc.rhs)
         Lc.e[...] = 0.0
         self.vcycle(l + 1, Lc.rhs, Lc.e)
-        (_prolong_add if L.par else _prolong_add_s)(Lc.e, L.mask, e)
+        (_prolong_add if L.par else _prolong_add_s)(Lc.e, L.pw0, L.pw1, e)
         self._smooth(L, rhs, e, (1, 0))
 
     def solve(self, rhs, e, rtol, max_cycles, ref=None):
-        """Cycles until ||rhs - A e||_inf <= rtol * ref (default ref = ||rhs||_inf); returns
-        (cycles, ratio to ref)."""
+        """Cycles until ||D^-1 (rhs - A e)||_inf <= rtol * ref (D: the fine level's diagonal;
+        default ref = ||D^-1 rhs||_inf); returns (cycles, ratio to ref).
+
+        The residual scaled by the diagonal is the step's error in pressure as one Jacobi step
+        estimates it, the measure of the Newton iteration's own residual (solve_reynolds'
+        residual and the semismooth rule take F / J_ii).  The flux residual's max-norm instead
+        ranks a node by its conductance: a skirt's thick film at the circumferential edges
+        (58 um against 0.5 um on the thrust line, rho h^3 / (12 eta) 10^6 times larger), where
+        the pressure is 10^-5 of the peak.  There, at the cavitation front's corner, a rigid
+        1800x180 bench state kept a slow mode whose flux residual fell by 0.2-0.25 a V-cycle
+        (3.5e-2, 4.3e-3, 1.1e-3, 2.3e-4, 4.5e-5 of the right-hand side's in cycles 1-5), while
+        the scaled one fell by 0.05-0.07 (2.5e-2, 1.3e-3, 7.4e-5, 4.5e-6, 3.2e-7;
+        /tmp/s29/mgwhere.py)."""
         L = self.levels[0]
         e[...] = 0.0
         rows = np.empty(L.ny)
-        k_max = _max_abs_rows if L.par else _max_abs_rows_s
+        k_max = _max_scaled_rows if L.par else _max_scaled_rows_s
+        B0, b = L.B0, self.b
 
         def max_abs(a):
-            k_max(a, rows)
+            k_max(a, B0, b, rows)
             return float(rows.max())
 
         rn = max_abs(rhs)
@@ -3517,8 +3664,8 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # of a linear problem: the step's error (~ its relative residual x its size, the size
             # predicted from the last two pressure changes, _late_forcing) need only stay below
             # tol / 10.
-            forcing = _late_forcing(mg_rtol, 0.1, tol, pchange, pchange_prev) if linear else mg_rtol
-            lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| on the free nodes
+            forcing = _late_forcing(mg_rtol, _LIN_LATE_CAP, tol, pchange, pchange_prev) if linear else mg_rtol
+            lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| / J_ii on the free nodes
         else:
             lin_solve(rhs, e, None if border is None or border.degenerate else border)
         if ein_auto and not rigid:

@@ -201,6 +201,31 @@ def test_rigid_warm_solve_keeps_the_coarse_levels_while_the_active_set_barely_mo
     np.testing.assert_allclose(kept.p_Pa, full.p_Pa, rtol=0, atol=1e-7 * float(full.p_Pa.max()))
 
 
+@pytest.mark.parametrize("dh", [-5, -1, 1, 3])
+def test_warm_rigid_skirt_solve_is_within_tol_of_the_converged_pressure(dh):
+    # The rigid path's linear tolerances (a loose first step, _MG_FIRST_RTOL; later steps by
+    # _late_forcing, the line sweep alone when the prediction leaves room) must not stop a
+    # solve on a small pressure change while the pressure is still off: a skirt-like film
+    # (bench/solver.py's, 900x90) carrying 6 kN, its next film (dh x 20 nm of eccentricity)
+    # solved from the last pressure to tol 1e-5 against a solve to 1e-11.  Measured 2.3e-7 -
+    # 6.2e-6 of the peak (/tmp/s29/err.py; 1800x180: 1.2e-6 - 4.8e-6), in 3 Newton iterations;
+    # a first step solved to 0.1 instead of _MG_FIRST_RTOL takes 5 here.
+    nx, ny, lx, rp, c, rx, u = 900, 90, 0.033, 0.0475, 57.5e-6, 1000.0, -0.95
+    x = np.linspace(0.0, lx, nx)
+    y = np.linspace(-0.5 * math.pi * rp, 0.5 * math.pi * rp, ny)
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    h0 = c * (1.0 - np.cos(y / rp))[None, :] + (x[:, None] - 0.5 * lx) ** 2 / (2 * rx)
+    setup = solve_reynolds(h0, dx, dy, u, ISO, max_iter=300,
+                           floating=[FloatingRegion(np.ones((nx, ny), bool), 6000.0, 10e-6)])
+    assert setup.success, setup.message
+    h = h0 + setup.offsets_m[0] + dh * 20e-9 * np.cos(y / rp)[None, :]
+    ref = solve_reynolds(h, dx, dy, u, ISO, p_init_Pa=setup.p_Pa, tol=1e-11, residual_tol=1e-11, max_iter=300)
+    warm = solve_reynolds(h, dx, dy, u, ISO, p_init_Pa=setup.p_Pa, tol=1e-5)
+    assert ref.success and warm.success and warm.nit <= 4
+    assert np.abs(warm.p_Pa - ref.p_Pa).max() <= 1e-5 * ref.p_Pa.max()
+    assert abs(warm.load_N / ref.load_N - 1.0) <= 1e-5
+
+
 def test_linear_solve_assembles_its_jacobian_once(monkeypatch):
     """A rigid iso-viscous solve (a linear problem) assembles the banded Jacobian once (the
     unmasked rows are kept apart from the masked operator of the multigrid), and masks it again

@@ -839,6 +839,15 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out, color=-1):
 # after the sweep it stood at 0.6 of its reference, and a cap of 0.1 made it take a V-cycle
 # (1800x180: 3 / 5 -> 3 / 4 Newton / V-cycles, /tmp/s29/bcyc.py).
 _LIN_LATE_CAP = 1.0
+# Linear tolerance of the rigid (linear) path's first Newton step (its pressure change is not
+# known yet; later steps take _late_forcing, no looser than 1e-4).  The first step of a warm
+# solve moves the active set, and the Newton steps after it correct both; they were the same
+# number solved to 1e-4 or to this.  Warm rigid 1800x180 states (/tmp/s29/err.py, four film
+# changes, against solves to 1e-11): 3 Newton / 4 V-cycles with errors of 9e-8 - 5.8e-6 of the
+# peak pressure at 1e-4, 3 / 3 with 1.2e-6 - 4.8e-6 at this; the bench's own (/tmp/s29/bcyc.py):
+# 3 / 4 -> 3 / 3.  (Solving every step to 3e-3 instead, the later ones with the line sweep
+# alone, stopped 2 of the 4 at 2.6e-5 - 2.9e-5 of the peak, above tol 1e-5.)
+_MG_FIRST_RTOL = 3e-3
 _PLAIN_B = 4  # widest band of the compact line factors (the elastic Newton systems' b = 2 + 2)
 
 
@@ -3664,7 +3673,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             # of a linear problem: the step's error (~ its relative residual x its size, the size
             # predicted from the last two pressure changes, _late_forcing) need only stay below
             # tol / 10.
-            forcing = _late_forcing(mg_rtol, _LIN_LATE_CAP, tol, pchange, pchange_prev) if linear else mg_rtol
+            forcing = mg_rtol
+            if linear:
+                forcing = (_late_forcing(mg_rtol, _LIN_LATE_CAP, tol, pchange, pchange_prev)
+                           if math.isfinite(pchange) else _MG_FIRST_RTOL)
             lin_solve(rhs, e, float(free_fmax.max()), forcing)  # max |F| / J_ii on the free nodes
         else:
             lin_solve(rhs, e, None if border is None or border.degenerate else border)

@@ -3260,7 +3260,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     linear = rigid and lubricant.is_constant and not regions
     hr = np.ascontiguousarray(h_r.T)
     p = np.array(p0.T, order="C")  # one copy (the caller's p_init is never written)
-    p[1:-1, 1:-1] = np.maximum(p[1:-1, 1:-1], pcav)
+    np.maximum(p[1:-1, 1:-1], pcav, out=p[1:-1, 1:-1])
     p[0, :] = p[-1, :] = amb
     p[:, 0] = p[:, -1] = amb
     offsets = np.array([float(reg.offset_init_m) for reg in regions])
@@ -3295,7 +3295,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     rows = np.zeros((ny, 3))  # per-line reductions of _phi_rows and _take_step
     free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
-    dP = np.zeros((ny, nx)) if line_lcp else None
+    # (the line sweep's change, the swept state and residual, and -dP: written in full each
+    # iteration; like F, diag, rhs, e and the face conductances below, whose kernels write
+    # every node, they come uninitialised: a zeroed 1800x180 array costs 0.2 ms)
+    dP, ps_l, Fs_l, ndP = (np.empty((ny, nx)) for _ in range(4)) if line_lcp else (None,) * 4
     band_sweep = not line_lcp and _BAND_SWEEP  # banded: the sweep predicts the free set (below)
     dPb = np.zeros((ny, nx)) if band_sweep else None
     pois_t = (np.zeros((ny, nx, 3)), np.zeros((ny, nx)), np.zeros((ny, nx)), np.zeros((ny, nx))) \
@@ -3305,12 +3308,12 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     p_w = None  # the pressure whose deflection w_t holds
     w_err = w_max = 0.0  # bound of w_t's round-off from single-precision increments; max |w_t| when fresh
     dp_w, w_inc = (None, None) if rigid else (np.empty((ny, nx)), np.empty((ny, nx)))
-    Axf = np.zeros((ny, nx - 1))
-    Ayf = np.zeros((ny - 1, nx))
-    F = np.zeros((ny, nx))
-    diag = np.ones((ny, nx))
-    rhs = np.zeros((ny, nx))
-    e = np.zeros((ny, nx))
+    Axf = np.empty((ny, nx - 1))
+    Ayf = np.empty((ny - 1, nx))
+    F = np.empty((ny, nx))
+    diag = np.empty((ny, nx))
+    rhs = np.empty((ny, nx))
+    e = np.empty((ny, nx))  # (each linear solve starts by zeroing it)
     zero_gp = np.zeros((ny, nx))
     # far-field lumping weight: None = adaptive (starts with the near field only and swaps
     # 0 <-> _EIN_FAR after a stagnating GMRES solve, see below); a number fixes it
@@ -3496,9 +3499,10 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
             dP.fill(0.0)
             for color in (0, 1):
                 k_lcp_lines(L0.B0u, L0.ymu, L0.ypu, F, p, pcav, interior, u < 0.0, color, dP)
-            ps = p + dP
-            Fs = np.empty_like(F)
-            mg.residual_unmasked(F, -dP, Fs)
+            ps, Fs = ps_l, Fs_l
+            np.add(p, dP, out=ps)
+            np.negative(dP, out=ndP)
+            mg.residual_unmasked(F, ndP, Fs)
         # ----- active set of the semismooth Newton step
         fixed = np.empty((ny, nx), dtype=bool)
         dpA = np.empty((ny, nx))

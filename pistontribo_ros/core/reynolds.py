@@ -2127,11 +2127,11 @@ class _Multigrid:
         k_max = _max_scaled_rows if L.par else _max_scaled_rows_s
         B0, b = L.B0, self.b
 
-        def max_abs(a):
+        def scaled_max(a):
             k_max(a, B0, b, rows)
             return float(rows.max())
 
-        rn = max_abs(rhs)
+        rn = scaled_max(rhs)
         if rn == 0.0:
             return 0, 0.0
         r0 = rn if ref is None else max(float(ref), rn)
@@ -2144,7 +2144,7 @@ class _Multigrid:
         for c in range(1, max_cycles + 1):
             self.vcycle(0, rhs, e)
             self.residual(L, rhs, e, L.res, nz)
-            ratio = max_abs(L.res) / r0
+            ratio = scaled_max(L.res) / r0
             if ratio <= rtol:
                 return c, ratio
         return max_cycles, ratio

@@ -1961,13 +1961,11 @@ class _Level:
             self.Bp = np.zeros((ny, nx, nb))
             self.ym = self.yp = self.B0u = self.ymu = self.ypu = None
         self.mask = np.zeros((ny, nx))
-        # the y-interpolation from the next coarser level (_interp_weights; unused on the coarsest)
-        self.pw0 = np.zeros((ny, nx))
-        self.pw1 = np.zeros((ny, nx))
-        # and the level's y-operator it is built from (_y_operator, _galerkin with b = 0)
-        self.ayd = np.zeros((ny, nx, 1))
-        self.aym = np.zeros((ny, nx, 1))
-        self.ayp = np.zeros((ny, nx, 1))
+        # the y-interpolation from the next coarser level (_interp_weights) and the level's
+        # y-operator it is built from (_y_operator, _galerkin_y): allocated by the first coarse
+        # set-up (_Multigrid._build_coarse; none on the coarsest level), which an elastic solve
+        # on the two-level preconditioner never runs (the bench's: 46 MB of its traced peak)
+        self.pw0 = self.pw1 = self.ayd = self.aym = self.ayp = None
         # factors of each line: Thomas (sub-diagonal, 1 / pivot, modified super-diagonal) when
         # b = 1, else banded LU with partial pivoting (band + fill)
         self.W = np.zeros((ny, nx, 3 if b == 1 else 3 * b + 1))
@@ -2037,6 +2035,11 @@ class _Multigrid:
         b = self.b
         self.coarse_stale = False
         L0 = self.levels[0]
+        if len(self.levels) > 1 and L0.pw0 is None:
+            for L in self.levels[:-1]:
+                ny, nx = L.mask.shape
+                L.pw0, L.pw1 = np.zeros((ny, nx)), np.zeros((ny, nx))
+                L.ayd, L.aym, L.ayp = (np.zeros((ny, nx, 1)) for _ in range(3))
         if len(self.levels) > 1:
             (_y_operator if L0.par else _y_operator_s)(L0.ym, L0.yp, L0.ymu, L0.ypu, L0.mask, L0.ayd, L0.aym, L0.ayp)
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):

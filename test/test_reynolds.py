@@ -1023,6 +1023,10 @@ def test_row_max_scaled_kernel_equals_numpy_and_keeps_nan():
             c[3, 4] = np.nan  # (a NaN residual must not read as converged)
             k(c, B0, b, rows)
             assert np.isnan(rows[3]) and np.array_equal(np.delete(rows, 3), np.delete(want, 3))
+            D = B0.copy()
+            D[5, 7, b] = np.nan  # (nor a NaN diagonal)
+            k(a, D, b, rows)
+            assert np.isnan(rows[5]) and np.array_equal(np.delete(rows, 5), np.delete(want, 5))
 
 
 @pytest.mark.parametrize("serial", [False, True])

@@ -444,17 +444,21 @@ def _zebra_sweep(W, Lm, piv, ubw, Bm, Bp, b, rhs, e, color):
 
 @njit(cache=True, parallel=True)
 def _max_scaled_rows(a, B0, b, rows):
-    """rows[j] = max_i |a[j, i]| / B0[j, i, b] (the diagonal of a level's bands; NaN
-    propagates), without numpy's temporaries."""
+    """rows[j] = max_i |a[j, i]| / B0[j, i, b] (the diagonal of a level's bands; NaN in either
+    propagates), without numpy's temporaries.  The division only where |a| exceeds the running
+    maximum times the diagonal: 0.25 -> 0.13 ms at 1800x180 (/tmp/s29/msr.py)."""
     ny, nx = a.shape
     for j in prange(ny):
         m = 0.0
         for i in range(nx):
-            v = abs(a[j, i]) / B0[j, i, b]
-            if v > m:
-                m = v
-            elif v != v:
-                m = v
+            v = abs(a[j, i])
+            d = B0[j, i, b]
+            if v > m * d:  # (a division only where the maximum may move)
+                q = v / d
+                if q > m:
+                    m = q
+            elif v != v or d != d:
+                m = math.nan
                 break
         rows[j] = m
 

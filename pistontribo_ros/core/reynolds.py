@@ -256,6 +256,23 @@ def _late_forcing(base, cap, tol, pchange, prev=math.inf):
     return min(cap, max(base, 0.1 * tol / max(size, 1e-300)))
 
 
+# Cap of the rigid (linear) path's forcing term (_late_forcing).  Once the quadratic prediction
+# of the next step leaves room, a Newton step may take the projected line sweep's step alone,
+# without a V-cycle, when the sweep left at most the residual it started from (relative 1).
+# The third Newton system of a warm rigid bench solve has a round-off residual (6e-11 scaled):
+# after the sweep it stood at 0.6 of its reference, and a cap of 0.1 made it take a V-cycle
+# (1800x180: 3 / 5 -> 3 / 4 Newton / V-cycles, /tmp/s29/bcyc.py).
+_LIN_LATE_CAP = 1.0
+# Linear tolerance of the rigid (linear) path's first Newton step (its pressure change is not
+# known yet; later steps take _late_forcing, no looser than 1e-4).  The first step of a warm
+# solve moves the active set, and the Newton steps after it correct both; they were the same
+# number solved to 1e-4 or to this.  Warm rigid 1800x180 states (/tmp/s29/err.py, four film
+# changes, against solves to 1e-11): 3 Newton / 4 V-cycles with errors of 9e-8 - 5.8e-6 of the
+# peak pressure at 1e-4, 3 / 3 with 1.2e-6 - 4.8e-6 at this; the bench's own (/tmp/s29/bcyc.py):
+# 3 / 4 -> 3 / 3.  (Solving every step to 3e-3 instead, the later ones with the line sweep
+# alone, stopped 2 of the 4 at 2.6e-5 - 2.9e-5 of the peak, above tol 1e-5.)
+_MG_FIRST_RTOL = 3e-3
+
 # Newton steps that change the pressure by at most this (relative, the pchange of eq. 24) take
 # the deflection of the change in single precision, added to the last iterate's deflection,
 # instead of the whole pressure's in double precision (ElasticInfluence._deflect_t: 6.5-9 ms
@@ -836,22 +853,6 @@ def _residual_op_tri(B0, Bm, Bp, rhs, e, out, color=-1):
 # level reads 2 numbers per node for it instead of 2 (2b + 1); Galerkin coarse levels have full
 # bands.  test_reynolds checks each against its banded twin.
 
-# Cap of the rigid (linear) path's forcing term (_late_forcing).  Once the quadratic prediction
-# of the next step leaves room, a Newton step may take the projected line sweep's step alone,
-# without a V-cycle, when the sweep left at most the residual it started from (relative 1).
-# The third Newton system of a warm rigid bench solve has a round-off residual (6e-11 scaled):
-# after the sweep it stood at 0.6 of its reference, and a cap of 0.1 made it take a V-cycle
-# (1800x180: 3 / 5 -> 3 / 4 Newton / V-cycles, /tmp/s29/bcyc.py).
-_LIN_LATE_CAP = 1.0
-# Linear tolerance of the rigid (linear) path's first Newton step (its pressure change is not
-# known yet; later steps take _late_forcing, no looser than 1e-4).  The first step of a warm
-# solve moves the active set, and the Newton steps after it correct both; they were the same
-# number solved to 1e-4 or to this.  Warm rigid 1800x180 states (/tmp/s29/err.py, four film
-# changes, against solves to 1e-11): 3 Newton / 4 V-cycles with errors of 9e-8 - 5.8e-6 of the
-# peak pressure at 1e-4, 3 / 3 with 1.2e-6 - 4.8e-6 at this; the bench's own (/tmp/s29/bcyc.py):
-# 3 / 4 -> 3 / 3.  (Solving every step to 3e-3 instead, the later ones with the line sweep
-# alone, stopped 2 of the 4 at 2.6e-5 - 2.9e-5 of the peak, above tol 1e-5.)
-_MG_FIRST_RTOL = 3e-3
 _PLAIN_B = 4  # widest band of the compact line factors (the elastic Newton systems' b = 2 + 2)
 
 
@@ -2039,12 +2040,12 @@ class _Multigrid:
         b = self.b
         self.coarse_stale = False
         L0 = self.levels[0]
-        if len(self.levels) > 1 and L0.pw0 is None:
-            for L in self.levels[:-1]:
-                ny, nx = L.mask.shape
-                L.pw0, L.pw1 = np.zeros((ny, nx)), np.zeros((ny, nx))
-                L.ayd, L.aym, L.ayp = (np.zeros((ny, nx, 1)) for _ in range(3))
         if len(self.levels) > 1:
+            if L0.pw0 is None:  # (the first coarse set-up: see _Level)
+                for L in self.levels[:-1]:
+                    ny, nx = L.mask.shape
+                    L.pw0, L.pw1 = np.zeros((ny, nx)), np.zeros((ny, nx))
+                    L.ayd, L.aym, L.ayp = (np.zeros((ny, nx, 1)) for _ in range(3))
             (_y_operator if L0.par else _y_operator_s)(L0.ym, L0.yp, L0.ymu, L0.ypu, L0.mask, L0.ayd, L0.aym, L0.ayp)
         for lf, lc in zip(self.levels[:-1], self.levels[1:]):
             gal = _galerkin if lf.par else _galerkin_s
@@ -3300,7 +3301,7 @@ def solve_reynolds(h_rigid_m, dx_m, dy_m, u_m_s, lubricant, *, h_prev_m=None, rh
     k_take_step = _take_step if par else _take_step_s
     k_cond = _conductance_terms if par else _conductance_terms_s
     rows = np.zeros((ny, 3))  # per-line reductions of _phi_rows and _take_step
-    free_fmax = np.zeros(ny)  # per-line max |F| on the free nodes (_active_set)
+    free_fmax = np.zeros(ny)  # per-line max |F| / J_ii on the free nodes (_active_set)
     line_lcp = b == 1  # tridiagonal line Jacobian: projected line sweep before each Newton step
     # (the line sweep's change, the swept state and residual, and -dP: written in full each
     # iteration; like F, diag, rhs, e and the face conductances below, whose kernels write
